@@ -1,0 +1,191 @@
+"""Benchmark: reading a Trinity-size BVH, and BVH -> standardised 135-D features, beside np.loadtxt.
+
+Generates (once, into --dir) a 36,000-frame, 69-joint BVH at 59.94 fps with Trinity-like joint names and
+smooth random motion, then times each step in a fresh subprocess so that peak RSS figures do not mix:
+
+    python bench/ingest.py [--dir bench/.cache] [--repeat 3]
+
+Prints seconds (wall, best of --repeat), CPU seconds, MB/s of file bytes and peak RSS (absolute and above
+the interpreter's RSS after imports), and the ratio to np.loadtxt on the same MOTION block.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from g2v.motion.bvh import Joint, Skeleton, read_bvh, write_bvh  # noqa: E402
+
+N_FRAMES = 36_000
+FRAME_TIME = 0.016683  # 59.94 fps, as Trinity's files say
+FEATURE_JOINTS = ["Spine", "Spine1", "Spine2", "Spine3", "Neck", "Neck1", "Head",
+                  "RightShoulder", "RightArm", "RightForeArm", "RightHand",
+                  "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand"]
+ROT = ["Zrotation", "Xrotation", "Yrotation"]
+
+
+def trinity_like_skeleton() -> Skeleton:
+    """69 joints named as in Trinity: trunk, arms with full hands, legs; offsets in cm."""
+    joints: list[Joint] = []
+
+    def add(name: str, parent: int, offset: tuple[float, float, float], end: tuple | None = None) -> int:
+        chans = (["Xposition", "Yposition", "Zposition"] + ROT) if parent < 0 else list(ROT)
+        joints.append(Joint(name, parent, np.array(offset, dtype=np.float64), chans,
+                            None if end is None else np.array(end, dtype=np.float64)))
+        return len(joints) - 1
+
+    hips = add("Hips", -1, (0.0, 95.0, 0.0))
+    p = hips
+    for name, dy in [("Spine", 8.0), ("Spine1", 9.0), ("Spine2", 9.0), ("Spine3", 9.0)]:
+        p = add(name, p, (0.0, dy, 0.0))
+    spine3 = p
+    neck = add("Neck", spine3, (0.0, 12.0, 1.0))
+    neck1 = add("Neck1", neck, (0.0, 4.0, 0.5))
+    head = add("Head", neck1, (0.0, 6.0, 1.0))
+    add("HeadEnd", head, (0.0, 18.0, 0.0), end=(0.0, 2.0, 0.0))
+    for side, sx in (("Right", -1.0), ("Left", 1.0)):
+        sh = add(f"{side}Shoulder", spine3, (sx * 3.0, 10.0, 0.0))
+        arm = add(f"{side}Arm", sh, (sx * 14.0, 0.0, 0.0))
+        fore = add(f"{side}ForeArm", arm, (sx * 28.0, 0.0, 0.0))
+        hand = add(f"{side}Hand", fore, (sx * 25.0, 0.0, 0.0))
+        for finger, dz, n in (("Thumb", 3.0, 4), ("Index", 1.5, 4), ("Middle", 0.0, 3), ("Ring", -1.5, 3),
+                              ("Pinky", -3.0, 3)):
+            q = add(f"{side}InHand{finger}", hand, (sx * 3.0, 0.0, dz)) if finger != "Thumb" else hand
+            for k in range(1, n + 1):
+                q = add(f"{side}Hand{finger}{k}", q, (sx * 3.0, 0.0, dz if k == 1 else 0.0),
+                        end=(sx * 2.0, 0.0, 0.0) if k == n else None)
+    for side, sx in (("Right", -1.0), ("Left", 1.0)):
+        up = add(f"{side}UpLeg", hips, (sx * 9.0, -5.0, 0.0))
+        leg = add(f"{side}Leg", up, (0.0, -43.0, 0.0))
+        foot = add(f"{side}Foot", leg, (0.0, -42.0, 0.0))
+        fore = add(f"{side}ForeFoot", foot, (0.0, -6.0, 10.0))
+        add(f"{side}ToeBase", fore, (0.0, 0.0, 5.0), end=(0.0, 0.0, 4.0))
+    sk = Skeleton(joints)
+    assert len(joints) == 69, len(joints)
+    return sk
+
+
+def smooth_motion(skeleton: Skeleton, n_frames: int, frame_time: float, seed: int = 0) -> np.ndarray:
+    """Sums of a few slow sinusoids per channel: smooth, gesture-like ranges, deterministic."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_frames) * frame_time
+    C = skeleton.n_channels
+    freq = rng.uniform(0.05, 1.5, (4, C))
+    phase = rng.uniform(0, 2 * np.pi, (4, C))
+    amp = rng.uniform(2.0, 25.0, (4, C))
+    values = np.zeros((n_frames, C))
+    for k in range(4):
+        values += amp[k] * np.sin(2 * np.pi * freq[k] * t[:, None] + phase[k])
+    root = skeleton.position_columns(0)[0]
+    values[:, root] = values[:, root] * 0.2 + skeleton.joints[0].offset
+    return values
+
+
+def ensure_file(cache: Path) -> Path:
+    cache.mkdir(parents=True, exist_ok=True)
+    path = cache / "trinity_like_36000x69.bvh"
+    if not path.exists():
+        sk = trinity_like_skeleton()
+        t0 = time.perf_counter()
+        write_bvh(path, sk, FRAME_TIME, smooth_motion(sk, N_FRAMES, FRAME_TIME))
+        print(f"generated {path} ({path.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s")
+    return path
+
+
+def motion_block_start_line(path: Path) -> int:
+    """Number of lines before the first motion row (what np.loadtxt must skip)."""
+    with open(path, "rb") as f:
+        for n, line in enumerate(f, start=1):
+            if line.startswith(b"Frame Time:"):
+                return n
+    raise ValueError(f"{path}: no 'Frame Time:' line")
+
+
+def features(path: Path) -> np.ndarray:
+    """The ingest path: read, 15 joints' rotation matrices, 20 fps, standardised (F', 135)."""
+    motion = read_bvh(path)
+    R = motion.rotations(FEATURE_JOINTS)  # (F, 15, 3, 3)
+    try:
+        from g2v.motion.resample import resample_rotations
+        R = resample_rotations(R, motion.fps, 20.0, method="interp")
+    except ImportError:
+        # Plain linear interpolation on the 20 fps grid (the resampling module is not there yet).
+        u = np.arange(int(np.floor(motion.duration * 20.0))) * (motion.fps / 20.0)
+        u = np.minimum(u, motion.n_frames - 1)
+        lo = np.floor(u).astype(int)
+        hi = np.minimum(lo + 1, motion.n_frames - 1)
+        w = (u - lo)[:, None, None, None]
+        R = (1 - w) * R[lo] + w * R[hi]
+    x = R.reshape(R.shape[0], -1)  # (F', 135)
+    return (x - x.mean(axis=0)) / np.maximum(x.std(axis=0), 0.01)
+
+
+def measure(kind: str, path: Path) -> dict:
+    import pyarrow.csv  # noqa: F401  (imported before the baseline so it is not counted as work)
+    import scipy.interpolate  # noqa: F401
+    base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    c0 = time.process_time()
+    t0 = time.perf_counter()
+    if kind == "parse":
+        shape = read_bvh(path).values.shape
+    elif kind == "features":
+        shape = features(path).shape
+    elif kind == "loadtxt":
+        shape = np.loadtxt(path, skiprows=motion_block_start_line(path), dtype=np.float64).shape
+    else:
+        raise ValueError(kind)
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return {"kind": kind, "wall_s": wall, "cpu_s": cpu, "peak_rss_mb": peak, "base_rss_mb": base_rss,
+            "shape": list(shape)}
+
+
+def run_fresh(kind: str, path: Path) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--measure", kind, "--file", str(path)],
+                         check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dir", type=Path, default=Path(__file__).resolve().parent / ".cache")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--measure", help=argparse.SUPPRESS)
+    ap.add_argument("--file", type=Path, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.measure:
+        print(json.dumps(measure(args.measure, args.file)))
+        return
+    path = ensure_file(args.dir)
+    mb = path.stat().st_size / 1e6
+    print(f"file: {path.name}, {mb:.1f} MB, {N_FRAMES} frames x 69 joints; best of {args.repeat}, "
+          f"each run in a fresh process")
+    best: dict[str, dict] = {}
+    for kind in ("parse", "features", "loadtxt"):
+        runs = [run_fresh(kind, path) for _ in range(args.repeat)]
+        best[kind] = min(runs, key=lambda r: r["wall_s"])
+    print(f"{'step':<34}{'wall s':>8}{'cpu s':>8}{'MB/s':>8}{'peak RSS MB':>13}{'above base':>12}{'x size':>8}")
+    labels = {"parse": "(a) read_bvh (bytes -> values)", "features": "(b) BVH -> 135-D features @20fps",
+              "loadtxt": "np.loadtxt on the MOTION block"}
+    for kind, r in best.items():
+        above = r["peak_rss_mb"] - r["base_rss_mb"]
+        print(f"{labels[kind]:<34}{r['wall_s']:>8.3f}{r['cpu_s']:>8.3f}{mb / r['wall_s']:>8.0f}"
+              f"{r['peak_rss_mb']:>13.0f}{above:>12.0f}{above / mb:>8.2f}   shape {tuple(r['shape'])}")
+    lt = best["loadtxt"]["wall_s"]
+    print(f"speed-up over np.loadtxt: parse {lt / best['parse']['wall_s']:.1f}x, "
+          f"features end to end {lt / best['features']['wall_s']:.1f}x")
+
+
+if __name__ == "__main__":
+    main()

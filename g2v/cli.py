@@ -1,0 +1,204 @@
+"""`g2v`: run the pipeline, see what is stale and why, look at artifacts, clean the store.
+
+Only `g2v run` with something to do starts Prefect (its temporary server costs 10-15 s); a run where every
+stage is already in the store, and `g2v status`, are answered from the manifests alone.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from g2v.errors import InputError, ParamError
+
+
+def _plan_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params", metavar="FILE", help="params file (default: ./params.yaml, else the defaults)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one param (repeatable)")
+    p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
+    p.add_argument("--until", metavar="STAGE", help="stop after STAGE (and what it needs)")
+
+
+def _open(args):
+    from g2v.engine.session import open_plan
+    return open_plan(args.params, args.overrides, args.store, getattr(args, "until", None))
+
+
+def cmd_run(args) -> int:
+    from g2v.engine.plan import stale_reasons
+    from g2v.engine.runner import execute, format_result
+
+    if args.flow != "full-pipeline":
+        raise ParamError(f"unknown flow '{args.flow}': the only flow is 'full-pipeline'")
+    plan = _open(args)
+    for f in args.force:
+        if f not in plan.stages:
+            raise ParamError(f"--force {f}: not a stage of this run ({', '.join(plan.order)})")
+    stale = [n for n in plan.order if n in args.force or stale_reasons(plan, n)]
+    t0 = time.perf_counter()
+    if not stale:
+        # Nothing to compute: answer from the manifests without paying for Prefect's start-up.
+        for name in plan.order:
+            r = execute(plan, name)
+            plan.store.set_latest(name, r.key)
+            print(format_result(r))
+        print(f"all {len(plan.order)} stages cached ({time.perf_counter() - t0:.2f}s); Prefect not started")
+        return 0
+    from g2v.engine.prefect_env import configure
+    configure(plan.store.root / ".prefect")
+    from flows.full_pipeline import full_pipeline
+    full_pipeline(params_file=args.params, overrides=args.overrides, store=str(plan.store.root),
+                  until=args.until, force=args.force)
+    print(f"done in {time.perf_counter() - t0:.2f}s")
+    return 0
+
+
+def cmd_status(args) -> int:
+    from g2v.engine.plan import status
+    rows = status(_open(args))
+    if args.json:
+        print(json.dumps({"stages": rows}))
+        return 0
+    for r in rows:
+        state = "up to date" if r["up_to_date"] else "stale"
+        print(f"{r['stage']:<16} {state:<11} {r['key'][:8]}")
+        for reason in r["reasons"]:
+            print(f"    {reason}")
+    return 0
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KB", "MB", "GB"):
+        if n < 1024 or unit == "GB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} GB"
+
+
+def cmd_artifacts(args) -> int:
+    from g2v.engine.store import read_manifest
+    plan = _open(args)
+    current = {name: sp.key for name, sp in plan.stages.items()}
+    any_ = False
+    for stage, art in plan.store.stored():
+        m = read_manifest(art) or {}
+        size = sum(f.get("size", 0) for f in m.get("files", []))
+        mark = "current" if current.get(stage, "")[:len(art.name)] == art.name else ""
+        when = m.get("finished", "incomplete")
+        print(f"{stage:<16} {art.name}  {when:<25} {_size(size):>10}  {mark}")
+        any_ = True
+    if not any_:
+        print(f"no artifacts in {plan.store.root}")
+    return 0
+
+
+def cmd_show(args) -> int:
+    from g2v.engine.store import read_manifest
+    plan = _open(args)
+    if args.stage not in plan.stages:
+        raise ParamError(f"unknown stage '{args.stage}' (stages: {', '.join(plan.order)})")
+    sp = plan.stages[args.stage]
+    art = plan.store.path(args.stage, sp.key)
+    if not plan.store.is_complete(args.stage, sp.key):
+        link = plan.store.latest(args.stage)
+        if not link.exists():
+            print(f"{args.stage}: no artifact yet; run `g2v run full-pipeline --until {args.stage}`")
+            return 1
+        art = link.resolve()
+        print(f"(the current params' artifact is missing; showing the last run's)")
+    m = read_manifest(art) or {}
+    print(f"{args.stage}  {m.get('key', '')[:16]}  {art}")
+    if m.get("metrics"):
+        print("metrics: " + ", ".join(f"{k}={v}" for k, v in m["metrics"].items()))
+    import pyarrow.parquet as pq
+    for f in m.get("files", []):
+        print(f"- {f['path']}  {_size(f['size'])}" + (f"  {f['rows']} rows" if "rows" in f else ""))
+        if f["path"].endswith(".parquet"):
+            pf = pq.ParquetFile(art / f["path"])
+            print("  schema: " + ", ".join(f"{fld.name}: {fld.type}" for fld in pf.schema_arrow))
+            import pandas as pd
+            with pd.option_context("display.width", 160, "display.max_columns", 12,
+                                   "display.max_colwidth", 40):
+                head = pf.read_row_group(0).slice(0, args.rows).to_pandas() if pf.num_row_groups else None
+                if head is not None:
+                    print("  " + head.to_string(max_rows=args.rows).replace("\n", "\n  "))
+    return 0
+
+
+def cmd_gc(args) -> int:
+    plan = _open(args)
+    current = {(name, sp.key[:16]) for name, sp in plan.stages.items()}
+    doomed = [(s, a) for s, a in plan.store.stored() if (s, a.name) not in current]
+    if not doomed:
+        print("nothing to remove")
+        return 0
+    total = 0
+    for stage, art in doomed:
+        size = sum(p.stat().st_size for p in art.rglob("*") if p.is_file())
+        total += size
+        print(f"{'removing' if args.yes else 'would remove'} {stage}/{art.name}  {_size(size)}")
+        if args.yes:
+            plan.store.remove(art)
+    if not args.yes:
+        print(f"{len(doomed)} artifacts, {_size(total)}; run `g2v gc --yes` to delete them")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="g2v", description="Gesture2Vec text-to-gesture pipeline")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="run the full-pipeline flow (cached stages are reused)")
+    p.add_argument("flow", help="full-pipeline")
+    _plan_args(p)
+    p.add_argument("--force", action="append", default=[], metavar="STAGE",
+                   help="recompute STAGE even if its artifact exists (repeatable)")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("status", help="which stages are up to date, and why not")
+    _plan_args(p)
+    p.add_argument("--json", action="store_true", help="one JSON object")
+    p.set_defaults(func=cmd_status)
+
+    p = sub.add_parser("artifacts", help="what is stored, per stage")
+    _plan_args(p)
+    p.set_defaults(func=cmd_artifacts)
+
+    p = sub.add_parser("show", help="a stage's artifact: path, tables, schemas, first rows")
+    p.add_argument("stage")
+    _plan_args(p)
+    p.add_argument("--rows", type=int, default=5)
+    p.set_defaults(func=cmd_show)
+
+    p = sub.add_parser("gc", help="remove artifacts the current params no longer reach")
+    _plan_args(p)
+    p.add_argument("--yes", action="store_true", help="really delete")
+    p.set_defaults(func=cmd_gc)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ParamError, InputError, KeyError) as e:
+        msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
+        print(f"g2v: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("g2v: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # a failed stage: one line, the traceback only on request
+        import os
+        import traceback
+        if os.environ.get("G2V_TRACEBACK"):
+            traceback.print_exc()
+        print(f"g2v: error: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

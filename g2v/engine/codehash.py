@@ -1,0 +1,88 @@
+"""Hash of the code a stage runs: its module and every project module it imports, transitively.
+
+Found by reading import statements (ast), not by importing: `g2v status` must not pay for torch. Imports inside
+functions count too, so a lazily imported helper is still part of the stage's code. Only modules of the project's
+own packages are followed; third-party libraries are pinned by pyproject.toml instead.
+"""
+from __future__ import annotations
+
+import ast
+import hashlib
+from functools import lru_cache
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+PROJECT_PACKAGES = ("g2v",)
+
+
+def module_file(module: str) -> Path | None:
+    parts = module.split(".")
+    if parts[0] not in PROJECT_PACKAGES:
+        return None
+    base = ROOT.joinpath(*parts)
+    if (base / "__init__.py").is_file():
+        return base / "__init__.py"
+    if base.with_suffix(".py").is_file():
+        return base.with_suffix(".py")
+    return None
+
+
+def _package_of(module: str, is_package: bool) -> str:
+    return module if is_package else module.rpartition(".")[0]
+
+
+@lru_cache(maxsize=None)
+def _imports(path: Path, mtime_ns: int) -> tuple[str, ...]:
+    """Project modules named by the import statements of one file (mtime in the cache key)."""
+    rel = path.relative_to(ROOT)
+    is_package = path.name == "__init__.py"
+    module = ".".join(rel.with_suffix("").parts[:-1] if is_package else rel.with_suffix("").parts)
+    tree = ast.parse(path.read_bytes(), filename=str(path))
+    found: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.extend(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                pkg = _package_of(module, is_package)
+                for _ in range(node.level - 1):
+                    pkg = pkg.rpartition(".")[0]
+                base = f"{pkg}.{node.module}" if node.module else pkg
+            else:
+                base = node.module or ""
+            found.append(base)
+            # `from pkg import name` may name a submodule.
+            found.extend(f"{base}.{alias.name}" for alias in node.names)
+    return tuple(m for m in found if m.split(".")[0] in PROJECT_PACKAGES)
+
+
+def closure(module: str) -> list[Path]:
+    """Files of `module` and of every project module it imports, with their packages' __init__ files."""
+    seen: set[Path] = set()
+    todo = [module]
+    while todo:
+        name = todo.pop()
+        parts = name.split(".")
+        # Importing a.b.c runs a/__init__, a/b/__init__ too.
+        for i in range(1, len(parts) + 1):
+            f = module_file(".".join(parts[:i]))
+            if f is None or f in seen:
+                continue
+            seen.add(f)
+            todo.extend(_imports(f, f.stat().st_mtime_ns))
+    return sorted(seen)
+
+
+def code_files(module: str) -> dict[str, str]:
+    """{relative path: sha256 of its bytes} for the module's closure."""
+    out = {}
+    for f in closure(module):
+        out[f.relative_to(ROOT).as_posix()] = hashlib.sha256(f.read_bytes()).hexdigest()
+    return out
+
+
+def code_hash(files: dict[str, str]) -> str:
+    h = hashlib.sha256()
+    for rel in sorted(files):
+        h.update(rel.encode() + b"\0" + files[rel].encode() + b"\n")
+    return h.hexdigest()

@@ -1,0 +1,153 @@
+"""Keys of every stage for a set of params, and why a stage is (not) up to date.
+
+A stage's key is the sha256 of: its name, the params it reads, the hash of the code it runs, the keys of its
+input stages and, for stages that read raw files, their content hashes. Nothing here imports torch or Prefect.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from importlib import import_module
+from pathlib import Path
+from typing import Any
+
+from g2v import params as P
+from g2v import pipeline
+from g2v.engine.codehash import code_files, code_hash
+from g2v.engine.filehash import FileHasher
+from g2v.engine.store import Store
+
+
+@dataclass
+class StagePlan:
+    name: str
+    key: str
+    inputs: dict[str, str]          # input stage -> its key
+    params: dict[str, Any]          # flattened "section.key" -> value, only what the stage reads
+    code: str
+    code_files: dict[str, str]
+    files: dict[str, str] = field(default_factory=dict)  # raw file -> content hash
+    section_params: dict[str, Any] = field(default_factory=dict)  # nested, handed to the stage
+
+
+@dataclass
+class Plan:
+    params: dict
+    store: Store
+    stages: dict[str, StagePlan]    # in DAG order
+
+    @property
+    def order(self) -> list[str]:
+        return list(self.stages)
+
+    def key(self, stage: str) -> str:
+        return self.stages[stage].key
+
+
+def _declared(params: dict, declared: tuple[str, ...]) -> tuple[dict, dict]:
+    """The params a stage reads, flattened for the key and nested for the stage."""
+    flat: dict[str, Any] = {}
+    nested: dict[str, Any] = {}
+    for d in declared:
+        value = P.get(params, d)
+        parts = d.split(".")
+        node = nested
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+        if isinstance(value, dict) and d not in P.OPEN_MAPPINGS:
+            flat.update(P.flatten(value, d + "."))
+        else:
+            flat[d] = value
+    return flat, nested
+
+
+def _hash_json(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def raw_files(stage: pipeline.Stage, params: dict, hasher: FileHasher) -> dict[str, str]:
+    if stage.files is None:
+        return {}
+    mod, fn = stage.files.split(":")
+    paths: list[Path] = getattr(import_module(mod), fn)(params)
+    return {str(p): hasher.hash(p) for p in paths}
+
+
+def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
+    stages = available_stages()
+    if until is not None:
+        pipeline.stage(until)  # a clear error for an unknown name
+        if until not in {s.name for s in stages}:
+            raise KeyError(f"stage '{until}' is not implemented yet")
+        keep = set(pipeline.ancestors(until, stages)) | {until}
+        stages = tuple(s for s in stages if s.name in keep)
+    hasher = FileHasher(store.cache_dir / "filehash.json")
+    planned: dict[str, StagePlan] = {}
+    for s in stages:
+        flat, nested = _declared(params, s.params)
+        files = code_files(s.module)
+        chash = code_hash(files)
+        inputs = {i: planned[i].key for i in s.inputs}
+        raw = raw_files(s, params, hasher)
+        key = _hash_json({"stage": s.name, "params": flat, "code": chash, "inputs": inputs, "files": raw})
+        planned[s.name] = StagePlan(s.name, key, inputs, flat, chash, files, raw, nested)
+    hasher.save()
+    return Plan(params, store, planned)
+
+
+def available_stages() -> tuple[pipeline.Stage, ...]:
+    """Implemented stages whose inputs are all implemented, in DAG order."""
+    have: list[pipeline.Stage] = []
+    names: set[str] = set()
+    for s in pipeline.implemented():
+        if all(i in names for i in s.inputs):
+            have.append(s)
+            names.add(s.name)
+    return tuple(have)
+
+
+def _short(v: Any) -> str:
+    text = json.dumps(v, default=str)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def stale_reasons(plan: Plan, name: str) -> list[str]:
+    """Empty when the stage's artifact is complete; else why not, against the artifact the last run used."""
+    sp = plan.stages[name]
+    if plan.store.is_complete(name, sp.key):
+        return []
+    last = plan.store.latest_manifest(name)
+    if last is None:
+        return ["artifact missing (never run)"]
+    reasons: list[str] = []
+    if last.get("key") == sp.key:
+        return ["artifact missing or incomplete (deleted or truncated files)"]
+    old = last.get("params", {})
+    for k in sorted(set(old) | set(sp.params)):
+        if old.get(k, "<unset>") != sp.params.get(k, "<unset>"):
+            reasons.append(f"param {k}: {_short(old.get(k, '<unset>'))} -> {_short(sp.params.get(k, '<unset>'))}")
+    if last.get("code_hash") != sp.code:
+        old_files = last.get("code_files", {})
+        changed = sorted(f for f in set(old_files) | set(sp.code_files)
+                         if old_files.get(f) != sp.code_files.get(f))
+        reasons.append("code changed: " + (", ".join(changed) if changed else "(unknown files)"))
+    old_inputs = last.get("inputs", {})
+    for i, k in sp.inputs.items():
+        if old_inputs.get(i) != k:
+            reasons.append(f"input {i} changed")
+    old_raw = last.get("raw_files", {})
+    if old_raw != sp.files:
+        changed = sorted(f for f in set(old_raw) | set(sp.files) if old_raw.get(f) != sp.files.get(f))
+        shown = ", ".join(Path(f).name for f in changed[:5]) + (" ..." if len(changed) > 5 else "")
+        reasons.append(f"raw files changed ({len(changed)}): {shown}")
+    return reasons or ["artifact missing for this key"]
+
+
+def status(plan: Plan) -> list[dict]:
+    out = []
+    for name, sp in plan.stages.items():
+        reasons = stale_reasons(plan, name)
+        out.append({"stage": name, "up_to_date": not reasons, "key": sp.key, "reasons": reasons})
+    return out

@@ -1,0 +1,146 @@
+"""Runs one stage into the store, or reuses its finished artifact.
+
+The stage's module gets a `StageContext` and writes its files into `ctx.out`; the engine records the manifest
+and moves the directory into place. A failure (or a kill) leaves only a temporary directory, never an artifact
+that a later run would take for finished work.
+"""
+from __future__ import annotations
+
+import logging
+import shutil
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from importlib import import_module
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+from g2v import pipeline
+from g2v.errors import StageError
+from g2v.engine.plan import Plan
+from g2v.engine.store import describe_files, now_iso
+
+log = logging.getLogger("g2v")
+
+
+@dataclass
+class StageContext:
+    """What a stage sees: its own params, its inputs' directories, and where to write."""
+    stage: str
+    key: str
+    params: dict[str, Any]
+    inputs: dict[str, Path]
+    out: Path
+    runtime: dict[str, Any]
+    tables: list[tuple[str, list[dict]]] = field(default_factory=list)
+    markdown: list[tuple[str, str]] = field(default_factory=list)
+
+    def input(self, name: str) -> Path:
+        try:
+            return self.inputs[name]
+        except KeyError:
+            raise KeyError(f"stage {self.stage} did not declare input '{name}'") from None
+
+    @property
+    def device(self) -> str:
+        return str(self.runtime.get("device", "cpu"))
+
+    @property
+    def show_progress(self) -> bool:
+        return bool(self.runtime.get("progress", True)) and sys.stderr.isatty()
+
+    def log(self, message: str) -> None:
+        log.info("[%s] %s", self.stage, message)
+
+    def table(self, name: str, rows: list[dict]) -> None:
+        """A small table for the Prefect UI (also kept in the manifest)."""
+        self.tables.append((name, rows))
+
+    def report(self, name: str, text: str) -> None:
+        self.markdown.append((name, text))
+
+
+@dataclass
+class StageResult:
+    stage: str
+    key: str
+    status: str        # "ran" or "cached"
+    seconds: float
+    path: Path
+    tables: list = field(default_factory=list)
+    markdown: list = field(default_factory=list)
+
+
+def execute(plan: Plan, name: str, force: bool = False,
+            on_context: Callable[[StageContext], None] | None = None) -> StageResult:
+    store = plan.store
+    sp = plan.stages[name]
+    t0 = time.perf_counter()
+    if not force and store.is_complete(name, sp.key):
+        return StageResult(name, sp.key, "cached", time.perf_counter() - t0, store.path(name, sp.key))
+    with store.lock(name, sp.key):
+        # Another process may have finished it while we waited for the lock.
+        if not force and store.is_complete(name, sp.key):
+            return StageResult(name, sp.key, "cached", time.perf_counter() - t0, store.path(name, sp.key))
+        for i, k in sp.inputs.items():
+            if not store.is_complete(i, k):
+                raise RuntimeError(f"stage {name}: input {i} ({k[:8]}) is not complete")
+        tmp = store.new_tmp(name, sp.key)
+        ctx = StageContext(
+            stage=name, key=sp.key, params=sp.section_params,
+            inputs={i: store.path(i, k) for i, k in sp.inputs.items()}, out=tmp,
+            runtime=dict(plan.params.get("runtime", {})),
+        )
+        if on_context is not None:
+            on_context(ctx)
+        started = now_iso()
+        t_run = time.perf_counter()
+        try:
+            metrics = import_module(pipeline.stage(name).module).run(ctx) or {}
+        except BaseException as e:
+            shutil.rmtree(tmp, ignore_errors=True)
+            if isinstance(e, Exception) and not isinstance(e, StageError):
+                raise StageError(failure_line(name, e)) from e
+            raise
+        duration = time.perf_counter() - t_run
+        manifest = {
+            "stage": name,
+            "key": sp.key,
+            "params": sp.params,
+            "inputs": sp.inputs,
+            "code_hash": sp.code,
+            "code_files": sp.code_files,
+            "raw_files": sp.files,
+            "started": started,
+            "finished": now_iso(),
+            "duration_s": round(duration, 3),
+            "metrics": metrics,
+            "tables": {n: rows for n, rows in ctx.tables},
+            "files": describe_files(tmp),
+        }
+        final = store.commit(name, sp.key, tmp, manifest)
+    return StageResult(name, sp.key, "ran", time.perf_counter() - t0, final, ctx.tables, ctx.markdown)
+
+
+def run_stages(plan: Plan, force: Iterable[str] = (), report: Callable[[StageResult], None] | None = None
+               ) -> list[StageResult]:
+    """All stages in DAG order without Prefect (tests, and the nothing-to-do path of the CLI)."""
+    results = []
+    for name in plan.order:
+        r = execute(plan, name, force=name in set(force))
+        plan.store.set_latest(name, r.key)
+        results.append(r)
+        if report:
+            report(r)
+    return results
+
+
+def format_result(r: StageResult) -> str:
+    return f"{r.stage:<16} {r.status:<7} {r.key[:8]}  {r.seconds:7.2f}s"
+
+
+def failure_line(name: str, exc: BaseException) -> str:
+    last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+    where = f" ({Path(last[0].filename).name}:{last[0].lineno})" if last else ""
+    return f"stage {name} failed: {type(exc).__name__}: {exc}{where}"

@@ -1,0 +1,139 @@
+"""Frame-rate conversion of rotations and positions (corpus fps -> the model's 20 fps).
+
+Two methods:
+
+- ``"interp"`` (default) samples the motion at the exact target times t_k = k / dst_fps, so a
+  59.94 fps clip lands on the transcript's clock. When downsampling, the matrix entries are first
+  low-passed (linear-phase Kaiser-windowed sinc: gain within about 0.1% of one up to 0.6 x the
+  target Nyquist, about 0.1% at most from the target Nyquist up) so that jitter above the new
+  Nyquist does not fold back into the band the jerk and acceleration metrics measure. They are then
+  read off a cubic spline through the source frames (not-a-knot ends) and, for rotations, projected
+  back onto SO(3). A spline rather than linear interpolation because linear interpolation smooths
+  a frame in proportion to how far it falls between source frames: at 30 -> 20 fps every other
+  output frame would be averaged and the rest not, a 10 Hz pattern in jerk; when upsampling it puts
+  a kink at every source frame. Target times past the last source frame hold the last frame.
+- ``"nth"`` keeps every n-th frame, n = round(src_fps / dst_fps), as the released Gesture2Vec code
+  does; it is here to reproduce published numbers. It drifts: 59.94 / 3 = 19.98 fps, 0.6 s (12
+  frames) behind the transcript after 10 minutes, and it aliases jitter.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage, signal
+from scipy.interpolate import make_interp_spline
+
+from g2v.errors import ParamError
+from g2v.motion.rotations import project_to_so3
+
+METHODS = ("interp", "nth")
+
+# Filter design, as fractions of the target Nyquist: gain within about 0.1% of one below the passband
+# edge, about 0.1% (60 dB down; Kaiser's formulas are approximate) from the stopband edge up.
+# Gestures live well under 0.6 x 10 Hz at 20 fps.
+_PASSBAND_EDGE = 0.6
+_STOPBAND_EDGE = 1.0
+_STOPBAND_ATTENUATION_DB = 60.0
+
+
+def target_frame_count(n_frames: int, src_fps: float, dst_fps: float) -> int:
+    """Frames the clip has at dst_fps: its duration n_frames / src_fps times dst_fps, rounded half up."""
+    _check_fps(src_fps, dst_fps)
+    return int(math.floor(n_frames * dst_fps / src_fps + 0.5))
+
+
+def nth_step(src_fps: float, dst_fps: float) -> int:
+    """The released code's frame step round(src / dst); refuses upsampling, where it means nothing."""
+    _check_fps(src_fps, dst_fps)
+    step = int(round(src_fps / dst_fps))
+    if step < 1:
+        raise ParamError(f"method 'nth' cannot raise the frame rate ({src_fps} -> {dst_fps} fps); "
+                         "use method 'interp'")
+    return step
+
+
+def lowpass_kernel(src_fps: float, dst_fps: float) -> np.ndarray:
+    """Symmetric FIR taps (odd length, unit DC gain) that band-limit a src_fps signal for dst_fps."""
+    _check_fps(src_fps, dst_fps)
+    nyquist = dst_fps / 2.0
+    width = (_STOPBAND_EDGE - _PASSBAND_EDGE) * nyquist
+    cutoff = 0.5 * (_STOPBAND_EDGE + _PASSBAND_EDGE) * nyquist
+    n_taps, beta = signal.kaiserord(_STOPBAND_ATTENUATION_DB, width / (src_fps / 2.0))
+    n_taps |= 1  # odd length: the delay is a whole number of frames, removed exactly below
+    return signal.firwin(n_taps, cutoff, window=("kaiser", beta), fs=src_fps)
+
+
+def lowpass_frames(x: np.ndarray, taps: np.ndarray) -> np.ndarray:
+    """Zero-phase FIR filtering along axis 0 of (F, D) with odd-symmetric edge extension.
+
+    The odd extension (2 x[0] - x[i]) keeps a straight-line trend straight through the edge, so a
+    clip that starts or ends mid-movement is not pulled toward a standstill.
+    """
+    half = len(taps) // 2
+    if x.shape[0] < 2 or half == 0:
+        return x.copy()
+    padded = _pad_odd(x, half)                                       # (F + 2 half, D)
+    # The taps are symmetric, so correlation is convolution; the padding is cut off again.
+    return ndimage.correlate1d(padded, taps, axis=0, mode="constant")[half:-half]  # (F, D)
+
+
+def resample_rotations(R: np.ndarray, src_fps: float, dst_fps: float,
+                       method: str = "interp") -> np.ndarray:
+    """Local rotations (F, J, 3, 3) at src_fps -> (F', J, 3, 3) at dst_fps, still rotations."""
+    if R.ndim < 3 or R.shape[-2:] != (3, 3):
+        raise ValueError(f"expected rotations of shape (F, ..., 3, 3), got {R.shape}")
+    if method == "nth" or src_fps == dst_fps:
+        return _resample_frames(R, src_fps, dst_fps, method)
+    return project_to_so3(_resample_frames(R, src_fps, dst_fps, method))
+
+
+def resample_positions(P: np.ndarray, src_fps: float, dst_fps: float,
+                       method: str = "interp") -> np.ndarray:
+    """Positions (F, ..., 3) at src_fps -> (F', ..., 3) at dst_fps, by the same rule as rotations."""
+    if P.ndim < 2 or P.shape[-1] != 3:
+        raise ValueError(f"expected positions of shape (F, ..., 3), got {P.shape}")
+    return _resample_frames(P, src_fps, dst_fps, method)
+
+
+def _resample_frames(x: np.ndarray, src_fps: float, dst_fps: float, method: str) -> np.ndarray:
+    """Resample any (F, ...) array along its first axis; no projection."""
+    _check_fps(src_fps, dst_fps)
+    if method not in METHODS:
+        raise ParamError(f"unknown resampling method {method!r}; expected one of {list(METHODS)}")
+    if x.shape[0] == 0:
+        raise ValueError("cannot resample a clip with no frames")
+    if method == "nth":
+        return x[::nth_step(src_fps, dst_fps)].copy()
+    if src_fps == dst_fps:
+        return x.copy()
+
+    n_src = x.shape[0]
+    flat = x.reshape(n_src, -1).astype(np.float64)                   # (F, D)
+    if dst_fps < src_fps:
+        flat = lowpass_frames(flat, lowpass_kernel(src_fps, dst_fps))
+
+    n_dst = target_frame_count(n_src, src_fps, dst_fps)
+    if n_dst < 1:
+        raise ValueError(f"a {n_src}-frame clip at {src_fps} fps is shorter than one frame at {dst_fps} fps")
+    # Position of each target time on the source frame grid, held at the last source frame.
+    u = np.minimum(np.arange(n_dst) * (src_fps / dst_fps), n_src - 1)  # (F',)
+    if n_src == 1:
+        out = np.repeat(flat, n_dst, axis=0)
+    else:
+        # make_interp_spline's cubic is the not-a-knot spline, built several times faster than CubicSpline's.
+        out = make_interp_spline(np.arange(n_src), flat, k=min(3, n_src - 1), axis=0)(u)  # (F', D)
+    return out.reshape((n_dst,) + x.shape[1:])
+
+
+def _pad_odd(x: np.ndarray, half: int) -> np.ndarray:
+    """Extend (F, D) by `half` frames at each end, point-reflected through the edge frames.
+
+    Repeats the reflection when the clip is shorter than the kernel, as np.pad does.
+    """
+    return np.pad(x, ((half, half), (0, 0)), mode="reflect", reflect_type="odd")
+
+
+def _check_fps(src_fps: float, dst_fps: float) -> None:
+    if not (src_fps > 0 and dst_fps > 0 and math.isfinite(src_fps) and math.isfinite(dst_fps)):
+        raise ParamError(f"frame rates must be positive and finite, got {src_fps} -> {dst_fps}")

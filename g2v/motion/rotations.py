@@ -1,0 +1,158 @@
+"""Euler angles <-> rotation matrices for BVH channel orders, in closed-form, vectorised numpy.
+
+Conventions (the ones BVH files use):
+- angles are in DEGREES;
+- `order` is the 3-letter upper-case axis order read from a joint's CHANNELS line, e.g. "ZXY" for
+  `Zrotation Xrotation Yrotation`, and means R = Rz(a) @ Rx(b) @ Ry(c) (intrinsic rotations, the same as
+  scipy's `Rotation.from_euler("ZXY", [a, b, c], degrees=True)`); angles are given in that same order;
+- all six Tait-Bryan orders are supported: XYZ XZY YXZ YZX ZXY ZYX.
+
+Every order is handled by relabelling axes onto the XYZ formulas: with perm = (i, j, k) the order's axes,
+R_order(a, b, c)[perm[m], perm[n]] = R_XYZ(s*a, s*b, s*c)[m, n], where s = +1 for cyclic orders
+(XYZ, YZX, ZXY) and -1 for the others (an odd relabelling mirrors the sense of rotation).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+ORDERS: tuple[str, ...] = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+# Below this |cos(middle angle)| the first and last axes coincide (gimbal lock). The threshold balances the
+# O(eps / cos) error of the general formulas against the O(cos) error of fixing the last angle to 0.
+_GIMBAL_COS = 1e-7
+
+
+def _perm_and_sign(order: str) -> tuple[tuple[int, int, int], float]:
+    if order not in ORDERS:
+        raise ValueError(f"rotation order {order!r} is not one of {', '.join(ORDERS)}")
+    perm = (_AXIS[order[0]], _AXIS[order[1]], _AXIS[order[2]])
+    cyclic = order in ("XYZ", "YZX", "ZXY")
+    return perm, (1.0 if cyclic else -1.0)
+
+
+def _float_array(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x)
+    return x if x.dtype in (np.float32, np.float64) else x.astype(np.float64)
+
+
+def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
+    """Euler angles (..., 3) in degrees, in `order`'s axis order -> rotation matrices (..., 3, 3)."""
+    angles = _float_array(angles)
+    if angles.shape[-1:] != (3,):
+        raise ValueError(f"euler_to_matrix expects (..., 3) angles, got shape {angles.shape}")
+    perm, s = _perm_and_sign(order)
+    lead = angles.shape[:-1]
+    flat = angles.reshape(-1, 3)
+    out = np.empty((flat.shape[0], 3, 3), dtype=angles.dtype)
+    # Chunks keep the temporaries in cache and let them be reused: fresh memory is expensive to touch,
+    # so millions of rotations cost little more than writing the output.
+    for start in range(0, flat.shape[0], _CHUNK):
+        stop = min(start + _CHUNK, flat.shape[0])
+        _euler_to_matrix_into(flat[start:stop], perm, s, out[start:stop])
+    return out.reshape(lead + (3, 3))
+
+
+_CHUNK = 1 << 12
+
+
+def _euler_to_matrix_into(angles: np.ndarray, perm: tuple[int, int, int], s: float,
+                          out: np.ndarray) -> None:
+    rad = np.deg2rad(angles.T)  # (3, N)
+    if s < 0:
+        rad *= -1.0
+    ca, cb, cc = np.cos(rad)
+    sa, sb, sc = np.sin(rad)
+    # Entries go into contiguous rows of buf (row 3*r + c holds out[:, r, c]), then one transposing copy.
+    buf = np.empty((9, angles.shape[0]), dtype=out.dtype)
+    p0, p1, p2 = perm
+    e = {(m, n): buf[3 * perm[m] + perm[n]] for m in range(3) for n in range(3)}
+    tmp = np.empty_like(ca)
+    sb_cc = sb * cc
+    sb_sc = sb * sc
+    # R_XYZ = Rx(a) Ry(b) Rz(c), written into the relabelled rows and columns.
+    np.multiply(cb, cc, out=e[0, 0])
+    np.multiply(cb, sc, out=e[0, 1])
+    np.negative(e[0, 1], out=e[0, 1])
+    e[0, 2][:] = sb
+    np.multiply(sa, sb_cc, out=e[1, 0])
+    e[1, 0] += np.multiply(ca, sc, out=tmp)
+    np.multiply(ca, cc, out=e[1, 1])
+    e[1, 1] -= np.multiply(sa, sb_sc, out=tmp)
+    np.multiply(sa, cb, out=e[1, 2])
+    np.negative(e[1, 2], out=e[1, 2])
+    np.multiply(sa, sc, out=e[2, 0])
+    e[2, 0] -= np.multiply(ca, sb_cc, out=tmp)
+    np.multiply(sa, cc, out=e[2, 1])
+    e[2, 1] += np.multiply(ca, sb_sc, out=tmp)
+    np.multiply(ca, cb, out=e[2, 2])
+    out.reshape(-1, 9)[:] = buf.T
+
+
+def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) -> Euler angles (..., 3) in degrees, middle angle in [-90, 90].
+
+    First and last angles are in (-180, 180]. At gimbal lock (middle angle +-90) only their sum or
+    difference is defined: the last angle is set to 0 and the first carries the whole rotation.
+    """
+    R = _float_array(R)
+    if R.shape[-2:] != (3, 3):
+        raise ValueError(f"matrix_to_euler expects (..., 3, 3) matrices, got shape {R.shape}")
+    (i, j, k), s = _perm_and_sign(order)
+    # Entries of the equivalent XYZ matrix.
+    r00, r01, r02 = R[..., i, i], R[..., i, j], R[..., i, k]
+    r11, r12 = R[..., j, j], R[..., j, k]
+    r21, r22 = R[..., k, j], R[..., k, k]
+    cos_b = np.hypot(r00, r01)
+    b = np.arctan2(r02, cos_b)
+    a = np.arctan2(-r12, r22)
+    c = np.arctan2(-r01, r00)
+    locked = cos_b < _GIMBAL_COS
+    if np.any(locked):
+        # With c = 0, R = Rx(a) Ry(b) and its middle column is (0, cos a, sin a) whatever b is.
+        a = np.where(locked, np.arctan2(r21, r11), a)
+        c = np.where(locked, 0.0, c)
+    out = np.stack([a, b, c], axis=-1)
+    out = np.rad2deg(out)
+    return -out if s < 0 else out
+
+
+def _wrap180(x: np.ndarray) -> np.ndarray:
+    return (x + 180.0) % 360.0 - 180.0
+
+
+def unwrap_euler(angles: np.ndarray, order: str) -> np.ndarray:
+    """Make an Euler-angle track (F, ..., 3) continuous along axis 0 (time), without changing any rotation.
+
+    Each frame's angles (a, b, c) may be swapped for the equivalent solution (a+180, 180-b, c+180) (it
+    describes the same matrix for every Tait-Bryan order), choosing per frame the one closer to the
+    previous frame; then 360-degree jumps are removed. Frame 0 keeps its own solution.
+    """
+    _perm_and_sign(order)  # validates the order; the alternative solution is the same for all six
+    x = _float_array(angles)
+    if x.ndim < 2 or x.shape[-1] != 3:
+        raise ValueError(f"unwrap_euler expects (F, ..., 3) angles, got shape {x.shape}")
+    if x.shape[0] < 2:
+        return x.copy()
+    alt = np.stack([x[..., 0] + 180.0, 180.0 - x[..., 1], x[..., 2] + 180.0], axis=-1)
+    # Swapping both frames of a pair leaves their (wrapped) distance unchanged, so whether frame t is on
+    # the same branch as frame t-1 can be decided from the raw solutions of every pair at once.
+    d_same = np.abs(_wrap180(x[1:] - x[:-1])).sum(axis=-1)
+    d_swap = np.abs(_wrap180(alt[1:] - x[:-1])).sum(axis=-1)
+    toggle = d_swap < d_same
+    branch = np.concatenate([np.zeros((1,) + toggle.shape[1:], dtype=bool),
+                             np.logical_xor.accumulate(toggle, axis=0)], axis=0)
+    chosen = np.where(branch[..., None], alt, x)
+    return np.unwrap(chosen, period=360.0, axis=0)
+
+
+def project_to_so3(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation matrix (Frobenius norm) to each (..., 3, 3) matrix, via SVD with det forced to +1."""
+    M = _float_array(M)
+    if M.shape[-2:] != (3, 3):
+        raise ValueError(f"project_to_so3 expects (..., 3, 3) matrices, got shape {M.shape}")
+    U, _, Vt = np.linalg.svd(M)
+    det = np.linalg.det(U @ Vt)
+    # Flipping the singular vector of the smallest singular value turns a reflection into a rotation.
+    U[..., :, 2] *= np.where(det < 0, -1.0, 1.0)[..., None]
+    return U @ Vt

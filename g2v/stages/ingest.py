@@ -1,0 +1,105 @@
+"""ingest: a corpus folder (or the generated demo corpus) -> clips, words and raw motion tables.
+
+Reads:  params `data`; the corpus's BVH and transcript files (hashed by content for the key).
+Writes: clips.parquet   clip, split, motion_file, motion_sha256, transcript_file, transcript_sha256, fps, frames,
+                        duration, skeleton, n_words
+        words.parquet   clip, word, norm, start, end (seconds; one row per normalised word)
+        motion/<clip>.parquet  one float64 column per BVH channel ("Joint.Channel"), the file's values
+        skeletons.json  skeleton id -> joints (name, parent, offset, channels, end site)
+        demo_corpus/, relation.json   only for the demo corpus: the generated files and the planted relation
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import warnings
+from pathlib import Path
+
+import pandas as pd
+
+from g2v.corpus import ClipFiles, assign_splits, corpus_root, list_clips, patterns
+from g2v.errors import InputError, ParamError
+from g2v.motion.bvh import read_bvh
+from g2v.motion.table import skeleton_id, skeleton_to_dict, write_motion_table
+from g2v.text.transcripts import read_transcript, words_table
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _problem(policy: str, what: str, message: str) -> None:
+    if policy == "error":
+        raise InputError(what, message)
+    if policy != "warn":
+        raise ParamError(f"expected 'error' or 'warn', got '{policy}'")
+    warnings.warn(f"{what}: {message}", stacklevel=2)
+
+
+def _demo_corpus(data: dict, out: Path) -> tuple[Path, dict]:
+    from g2v.demo.corpus import generate_demo_corpus
+
+    demo = data["demo"]
+    root = out / "demo_corpus"
+    root.mkdir()
+    relation = generate_demo_corpus(root, n_clips=int(demo["n_clips"]), clip_seconds=float(demo["clip_seconds"]),
+                                    fps=float(demo["fps"]), seed=int(demo["seed"]))
+    shutil.copyfile(root / "relation.json", out / "relation.json")
+    return root, relation
+
+
+def run(ctx) -> dict:
+    data = dict(ctx.params["data"])
+    root = corpus_root(data)
+    relation = None
+    if root is None:
+        root, relation = _demo_corpus(data, ctx.out)
+        data = {**data, "layout": "trinity", "motion_glob": "", "transcript_glob": ""}
+    clip_files: list[ClipFiles] = list_clips(data, root)
+    _, _, fmt = patterns(data, root)
+    splits = assign_splits([c.clip for c in clip_files], data["val"], data["test"])
+
+    (ctx.out / "motion").mkdir()
+    skeletons: dict[str, dict] = {}
+    clip_rows, word_tables = [], []
+    for c in clip_files:
+        motion = read_bvh(c.motion)
+        sid = skeleton_id(motion.skeleton)
+        skeletons.setdefault(sid, skeleton_to_dict(motion.skeleton))
+        write_motion_table(ctx.out / "motion" / f"{c.clip}.parquet", motion)
+        words = pd.DataFrame(columns=["clip", "word", "norm", "start", "end"])
+        if c.transcript is None:
+            _problem(data["missing_transcript"], str(c.motion), "no transcript for this clip "
+                     f"(looked for {c.clip} under {', '.join(patterns(data, root)[1])})")
+        else:
+            words = words_table(c.clip, read_transcript(c.transcript, fmt))
+            if len(words) and float(words["end"].max()) > motion.duration + 1e-6:
+                _problem(data["transcript_overrun"], str(c.transcript),
+                         f"words run to {float(words['end'].max()):.3f} s but the motion "
+                         f"({c.motion.name}) lasts {motion.duration:.3f} s")
+        word_tables.append(words)
+        clip_rows.append({
+            "clip": c.clip, "split": splits[c.clip],
+            "motion_file": str(c.motion.relative_to(root)), "motion_sha256": _sha256(c.motion),
+            "transcript_file": None if c.transcript is None else str(c.transcript.relative_to(root)),
+            "transcript_sha256": None if c.transcript is None else _sha256(c.transcript),
+            "fps": motion.fps, "frames": motion.n_frames, "duration": motion.duration,
+            "skeleton": sid, "n_words": len(words),
+        })
+    clips = pd.DataFrame(clip_rows)
+    clips.to_parquet(ctx.out / "clips.parquet", index=False)
+    words = pd.concat([w for w in word_tables if len(w)], ignore_index=True) if any(len(w) for w in word_tables) \
+        else pd.DataFrame({"clip": [], "word": [], "norm": [], "start": [], "end": []})
+    words = words.astype({"clip": str, "word": str, "norm": str, "start": "float64", "end": "float64"})
+    words.to_parquet(ctx.out / "words.parquet", index=False)
+    (ctx.out / "skeletons.json").write_text(json.dumps(skeletons, indent=1))
+    counts = clips["split"].value_counts().to_dict()
+    ctx.table("clips", clips[["clip", "split", "fps", "frames", "duration", "n_words"]].to_dict("records"))
+    return {"clips": len(clips), "train": counts.get("train", 0), "val": counts.get("val", 0),
+            "test": counts.get("test", 0), "words": len(words),
+            "minutes": round(float(clips["duration"].sum()) / 60, 2), "demo": relation is not None}

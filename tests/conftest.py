@@ -1,0 +1,96 @@
+"""Shared fixtures: tiny params, a store built once per session, and a Prefect server for CLI runs."""
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "tests" / "tiny_params.yaml"
+SHARED_DATA = ROOT.parent / "shared" / "data"
+
+# Torch on 2 cores: one thread per test process keeps timings steady and avoids oversubscription.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+@pytest.fixture(scope="session")
+def tiny_params() -> Path:
+    return TINY
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    if not SHARED_DATA.is_dir():
+        pytest.skip("../shared/data is not present")
+    return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def built_store(tmp_path_factory) -> Path:
+    """The whole pipeline (every implemented stage) on the tiny demo corpus, run once without Prefect."""
+    from g2v.engine.runner import run_stages
+    from g2v.engine.session import open_plan
+
+    store = tmp_path_factory.mktemp("store") / "artifacts"
+    run_stages(open_plan(TINY, [], store))
+    return store
+
+
+@pytest.fixture
+def store_copy(built_store, tmp_path) -> Path:
+    """A private copy of the built store, for tests that change it."""
+    dst = tmp_path / "artifacts"
+    shutil.copytree(built_store, dst, symlinks=True, ignore=shutil.ignore_patterns(".prefect", ".locks"))
+    return dst
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def prefect_env(tmp_path_factory):
+    """A Prefect server on loopback for the whole session, so each `g2v run` subprocess skips the
+    temporary server's 10-15 s start. Returns the environment for subprocesses."""
+    home = tmp_path_factory.mktemp("prefect-home")
+    port = _free_port()
+    env = dict(os.environ, PREFECT_HOME=str(home), PREFECT_SERVER_ANALYTICS_ENABLED="false", DO_NOT_TRACK="1",
+               PREFECT_LOGGING_LEVEL="ERROR", PREFECT_LOGGING_SERVER_LEVEL="CRITICAL",
+               PREFECT_SERVER_API_HOST="127.0.0.1", PREFECT_SERVER_API_PORT=str(port))
+    log = open(home / "server.log", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1",
+                             "--port", str(port)], env=env, stdout=log, stderr=subprocess.STDOUT)
+    url = f"http://127.0.0.1:{port}/api"
+    deadline = time.time() + 120
+    while True:
+        try:
+            with urllib.request.urlopen(url + "/health", timeout=2) as r:
+                if r.status == 200:
+                    break
+        except OSError:
+            pass
+        if proc.poll() is not None or time.time() > deadline:
+            proc.kill()
+            pytest.fail("Prefect server did not start: " + (home / "server.log").read_text()[-2000:])
+        time.sleep(0.5)
+    yield dict(env, PREFECT_API_URL=url)
+    proc.terminate()
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+    log.close()
+
+
+def g2v(*args: str, env=None, cwd=None, timeout=600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "g2v.cli", *args], env=env, cwd=cwd or ROOT,
+                          capture_output=True, text=True, timeout=timeout)
