@@ -89,7 +89,6 @@ generate:
   temperature: 1.0
   top_k: 0
   decoder: vqvae             # vqvae (Algorithm 1) | retrieval (released code: a real training chunk per token)
-  carry_context: true        # continue each window from the previous window's last token
   boundary_frames: 4         # frames blended across each chunk boundary
   savgol_window: 9           # Savitzky-Golay window (frames, odd; 0 = off)
   savgol_order: 3
@@ -118,20 +117,23 @@ baseline_mean: {}
 baseline_random:
   seed: 0
 
-fgd_extractor:
-  window: 30
-  stride: 10
-  feature_dim: 32
+fgd_extractor:              # 1-D conv autoencoder on real joint positions (GENEA 2020 / Yoon et al. 2020)
+  window: 30                 # frames per window
+  stride: 10                 # frames between training windows
+  feature_dim: 32            # size of the FGD feature
   lr: 0.0005
   epochs: 40
   batch_size: 64
   seed: 0
 
 evaluate:
-  hist_bin_width: 1.0        # cm/s (velocity) and cm/s^2 (acceleration) bins of width w up to 59
-  fgd_stride: 10
+  hist_bin_width: 1.0        # cm/s (velocity) and cm/s^2 (acceleration) bins of width w (GENEA: 1, or 0.05)
+  hist_max_velocity: 59.0    # last histogram edge, cm/s (GENEA: 59); a whole number of bins; beyond is dropped
+  hist_max_acceleration: 59.0  # last histogram edge, cm/s^2 (GENEA: 59)
+  fgd_stride: 10             # frames between the windows FGD compares
   video: true                # stick-figure video of one test clip in the report
   video_seconds: 10
+  video_clip: ""             # test clip shown in the video; empty = the first in sorted order
 
 runtime:                     # not part of any key: how to run, not what to compute
   device: cpu                # cpu | cuda | auto (cuda when available)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import subprocess
 import sys
 import time
@@ -130,10 +129,19 @@ def features(path: Path) -> np.ndarray:
     return (x - x.mean(axis=0)) / np.maximum(x.std(axis=0), 0.01)
 
 
+def _vm_kb(field: str) -> int:
+    """A /proc/self/status figure in kB. VmHWM is this process's own peak RSS: unlike ru_maxrss it does not
+    carry over the parent's peak across fork and exec."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1])
+    raise RuntimeError(f"{field} not in /proc/self/status")
+
+
 def measure(kind: str, path: Path) -> dict:
     import pyarrow.csv  # noqa: F401  (imported before the baseline so it is not counted as work)
     import scipy.interpolate  # noqa: F401
-    base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    base_rss = _vm_kb("VmHWM") / 1024
     c0 = time.process_time()
     t0 = time.perf_counter()
     if kind == "parse":
@@ -146,7 +154,7 @@ def measure(kind: str, path: Path) -> dict:
         raise ValueError(kind)
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = _vm_kb("VmHWM") / 1024
     return {"kind": kind, "wall_s": wall, "cpu_s": cpu, "peak_rss_mb": peak, "base_rss_mb": base_rss,
             "shape": list(shape)}
 

@@ -147,6 +147,51 @@ def cmd_gc(args) -> int:
     return 0
 
 
+def cmd_generate(args) -> int:
+    from g2v.engine.session import open_plan
+    from g2v.generation import Generator, resolve_models, timed_words, utterance_to_bvh
+    from g2v.systems import load_corpus_context
+
+    if (args.text is None) == (args.transcript is None):
+        raise ParamError("give exactly one of --text or --transcript")
+    plan = _open(args)
+    g = plan.params["generate"]
+    try:
+        dirs = resolve_models(plan.store, args.key)
+    except FileNotFoundError as e:
+        print(f"g2v: {e}", file=sys.stderr)
+        return 1
+    corpus = load_corpus_context(dirs["ingest"], dirs["preprocess"])
+    gen = Generator.load(dirs["preprocess"], dirs["dae"], dirs["vqvae"], dirs["chunk"], dirs["translator"],
+                         corpus.fps, retrieval=g["decoder"] == "retrieval")
+    if args.text is not None:
+        words, starts, ends, duration = timed_words(args.text, g["speaking_rate"])
+    else:
+        from g2v.text.transcripts import read_transcript, words_table
+        table = words_table("input", read_transcript(args.transcript, args.format))
+        words, starts, ends = table["norm"].tolist(), table["start"].tolist(), table["end"].tolist()
+        duration = (max(ends) if ends else 0.0) + 0.5
+    if not words:
+        raise ParamError("the input has no words")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    info = utterance_to_bvh(gen, corpus, words, starts, ends, duration, out, g)
+    print(f"wrote {out}: {info['seconds']:.2f} s of motion ({info['frames']} frames at {corpus.fps:g} fps), "
+          f"{len(words)} words, {len(info['tokens'])} gesture tokens")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from g2v.report.render import print_report
+    plan = _open(args)
+    link = plan.store.latest("evaluate")
+    if not link.exists():
+        print("g2v: no evaluation yet: run `g2v run full-pipeline`", file=sys.stderr)
+        return 1
+    print(print_report(link.resolve()))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="g2v", description="Gesture2Vec text-to-gesture pipeline")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -177,6 +222,22 @@ def build_parser() -> argparse.ArgumentParser:
     _plan_args(p)
     p.add_argument("--yes", action="store_true", help="really delete")
     p.set_defaults(func=cmd_gc)
+
+    p = sub.add_parser("generate", help="text (or a transcript) -> a BVH, with the last run's models")
+    p.add_argument("--text", help="what the agent says")
+    p.add_argument("--transcript", metavar="FILE", help="a timed transcript (Google JSON, TSV, TextGrid, Gentle)")
+    p.add_argument("--format", default="auto", help="transcript format (default: auto)")
+    p.add_argument("--out", required=True, help="BVH file to write")
+    p.add_argument("--key", help="a translator or generate artifact key (prefix); default: the last run's")
+    _plan_args(p)
+    p.set_defaults(func=cmd_generate)
+
+    p = sub.add_parser("report", help="the last evaluation's table and where its report is")
+    _plan_args(p)
+    p.set_defaults(func=cmd_report)
+
+    from g2v.experiments.cli import register
+    register(sub)
     return parser
 
 

@@ -116,3 +116,14 @@ def assign_splits(clips: list[str], val, test) -> dict[str, str]:
     if not any(v == "train" for v in split.values()):
         raise ParamError("data: no training clips left after the val and test splits")
     return split
+
+
+def embedding_files(params: dict) -> list[Path]:
+    """The translator's word-vector file, hashed by content, when it reads one (fasttext:PATH)."""
+    spec = params["translator"]["embedding"]
+    if spec.startswith("fasttext:"):
+        path = Path(spec.removeprefix("fasttext:")).expanduser().resolve()
+        if not path.is_file():
+            raise ParamError(f"translator.embedding: '{path}' is not a file")
+        return [path]
+    return []

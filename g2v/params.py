@@ -18,6 +18,8 @@ DEFAULT_PARAMS = Path(__file__).resolve().parent.parent / "params.yaml"
 
 # Keys whose default is a mapping the user fills freely (a joint map, say): any keys are allowed below them.
 OPEN_MAPPINGS = {"preprocess.custom_joint_map"}
+# Keys that take one of several types: a split is a count of clips or a list of names/globs.
+UNIONS: dict[str, tuple[type, ...]] = {"data.val": (int, list), "data.test": (int, list)}
 
 
 def _load_yaml(path: Path) -> dict:
@@ -49,6 +51,14 @@ def _check_value(dotted: str, default: Any, value: Any) -> Any:
     """Returns the value, coerced where harmless (int for a float), or raises naming the key."""
     if default is None or value is None:
         return value
+    if dotted in UNIONS:
+        kinds = UNIONS[dotted]
+        if isinstance(value, kinds) and not isinstance(value, bool):
+            return value
+        if isinstance(value, str) and list in kinds:
+            return [value]
+        names = " or ".join(k.__name__ for k in kinds)
+        raise ParamError(f"{dotted}: expected {names}, got {_type_name(value)} {value!r}")
     if isinstance(default, bool):
         if isinstance(value, bool):
             return value

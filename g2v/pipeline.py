@@ -37,8 +37,8 @@ STAGES: tuple[Stage, ...] = (
     Stage("chunk", ("ingest", "encode", "vqvae"), ("chunk", "vqvae.chunk_len", "preprocess.fps"),
           "g2v.stages.chunk",
           "(text, token) chunks and translator windows"),
-    Stage("translator", ("chunk",), ("translator",), "g2v.stages.translator",
-          "seq2seq words -> gesture tokens"),
+    Stage("translator", ("chunk",), ("translator", "vqvae.codebook_size", "vqvae.chunk_len", "preprocess.fps"),
+          "g2v.stages.translator", "seq2seq words -> gesture tokens", files="g2v.corpus:embedding_files"),
     Stage("generate", ("ingest", "preprocess", "dae", "vqvae", "chunk", "translator"), ("generate",),
           "g2v.stages.generate", "test clips: words -> tokens -> poses -> BVH"),
     Stage("baseline_bt", ("ingest", "preprocess", "chunk"), ("baseline_bt",), "g2v.stages.baseline_bt",
@@ -49,8 +49,8 @@ STAGES: tuple[Stage, ...] = (
           "g2v.stages.baseline_random", "real training chunks in random order, no text"),
     Stage("fgd_extractor", ("preprocess",), ("fgd_extractor",), "g2v.stages.fgd_extractor",
           "the FGD feature extractor trained on the training split's real motion"),
-    Stage("evaluate", ("ingest", "preprocess", "dae", "vqvae", "chunk", "generate", "baseline_bt",
-                       "baseline_mean", "baseline_random", "fgd_extractor"), ("evaluate",),
+    Stage("evaluate", ("ingest", "preprocess", "dae", "vqvae", "chunk", "translator", "generate", "baseline_bt",
+                       "baseline_mean", "baseline_random", "fgd_extractor"), ("evaluate", "vqvae.chunk_len"),
           "g2v.stages.evaluate", "objective metrics of every system and the report"),
 )
 

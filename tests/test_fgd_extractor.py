@@ -154,3 +154,6 @@ def test_training_rejects_bad_windows():
         train_fgd_extractor(np.zeros((0, 30, 6)), np.zeros((2, 30, 6)), epochs=1, seed=0)
     with pytest.raises(ValueError, match="differ in shape"):
         train_fgd_extractor(np.zeros((4, 30, 6)), np.zeros((2, 20, 6)), epochs=1, seed=0)
+    with pytest.raises(ValueError, match="batch_size"):
+        train_fgd_extractor(np.zeros((4, 30, 6)), np.zeros((2, 30, 6)), epochs=1, seed=0,
+                            batch_size=1)

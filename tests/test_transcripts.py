@@ -43,7 +43,7 @@ def _assert_table(df: pd.DataFrame) -> None:
     assert list(df.index) == list(range(len(df)))
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # normalisation
 
 
@@ -68,7 +68,7 @@ def test_normalise_word(word: str, expected: str) -> None:
     assert normalise_word(word) == expected
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # known answers on the real samples
 
 
@@ -173,7 +173,7 @@ def test_words_table_on_real_transcript() -> None:
     assert table["norm"].iloc[-1] == "understand"
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # format details on small written files
 
 
@@ -226,7 +226,7 @@ def test_textgrid_mfa_speaker_tier(tmp_path: Path) -> None:
     assert list(df.itertuples(index=False, name=None)) == [('say "hi"', 0.5, 1.2)]
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # malformed inputs: one InputError naming the file, the line or entry, and what was expected
 
 
@@ -323,6 +323,7 @@ def test_textgrid_truncated_and_bad_interval(tmp_path: Path) -> None:
     xmax_line = lines.index("            xmax = 1.78 ")
     lines[xmax_line] = "            xmax = 1.50 "
     swapped.write_text("\n".join(lines) + "\n")
+    # the error names the interval's first line (its xmin): 1-based, the line before xmax
     _raises(swapped, "interval 3: end 1.5 is before start 1.52", line=xmax_line)
 
 

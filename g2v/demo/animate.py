@@ -29,14 +29,14 @@ TIMING_JITTER = 0.15            # see gestures.warp_time: inner keys move by up 
 BEAT_SHARE = 0.5
 BEAT_SECONDS = (0.28, 0.42)
 BEAT_DEGREES = (5.0, 16.0)
-NOISE_DEGREES = 0.2
+NOISE_DEGREES = 0.15
 NOISE_SMOOTH_SECONDS = 0.04
 
 # Peak sway per channel (z, x, y) in degrees; left joints mirror the right ones' amplitudes.
 SWAY_DEGREES = with_left_side({
     "Spine": (0.6, 0.5, 0.4), "Spine1": (0.5, 0.4, 0.3), "Spine2": (0.4, 0.3, 0.3),
     "Spine3": (0.3, 0.3, 0.3), "Neck": (0.4, 0.6, 0.8), "Neck1": (0.3, 0.5, 0.6),
-    "Head": (0.5, 0.8, 1.2), "RightArm": (0.8, 0.4, 0.8), "RightForeArm": (0.0, 0.0, 1.2),
+    "Head": (0.5, 0.8, 1.2), "RightArm": (0.5, 0.3, 0.5), "RightForeArm": (0.0, 0.0, 0.6),
 })
 
 

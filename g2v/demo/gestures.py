@@ -81,7 +81,7 @@ def _shrug() -> Gesture:
 
 
 def _chest() -> Gesture:
-    pose: Pose = {"RightArm": (80.0, 40.0, 0.0), "RightForeArm": (0.0, 0.0, 120.0),
+    pose: Pose = {"RightArm": (75.0, 40.0, 15.0), "RightForeArm": (0.0, 0.0, 130.0),
                   "RightHand": (0.0, -30.0, 0.0), "Spine3": (0.0, 4.0, 0.0), "Head": (0.0, 8.0, 0.0)}
     return Gesture("chest", "both hands brought to the chest, head lowered", ((0.35, pose), (0.7, pose)),
                    two_handed=True)

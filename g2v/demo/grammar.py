@@ -16,8 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from g2v.text.normalise import normalise_word
-
 # The six trigger words and the planted gesture each one starts (names defined in g2v.demo.gestures).
 TRIGGERS: dict[str, str] = {
     "there": "point",
@@ -131,10 +129,3 @@ def sentence(rng: np.random.Generator, triggers: tuple[str | None, ...]) -> tupl
         words[-1] = words[-1].rstrip(",") + "."
     return tuple(Token(w, trigger_at.get(i)) for i, w in enumerate(words))
 
-
-def vocabulary() -> set[str]:
-    """Every normalised word the grammar can produce (used to check the corpus's vocabulary size)."""
-    fixed = {"the", "a", "and", "its", "im", "going", "to", "so", "put", "over", "look", "is", "goes",
-             "pick", "did"}
-    lists = SUBJECTS + VERBS + VERBS_3RD + VERBS_PAST + ADJECTIVES + NOUNS + ADVERBS + MODALS + PRONOUNS
-    return fixed | {normalise_word(w) for w in lists} | set(TRIGGERS)

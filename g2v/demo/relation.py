@@ -11,10 +11,14 @@ that moves few joints (the nod) well above the small sway and noise spread over 
 Decision: the nearest template (each tried at lags of up to +-`max_lag_frames`, so a system that is a
 few frames early or late still counts), accepted only when its distance is below `accept_ratio` times
 that template's distance from standing still in the rest pose (its own first frame, held). With the
-default ratio 0.5 the motion must be nearer the gesture than half-way from rest. Calibration on the
-default demo corpus (20 fps, see tests/test_demo.py): planted events score ratios of about 0.1-0.3 (the
-+-15 % amplitude, timing jitter, sway, beats and noise), windows at non-trigger times >= 0.9, and the
-templates lie >= 1.3 rest-distances apart from each other, so 0.5 sits in a wide gap on both sides.
+default ratio 0.5 the motion must be nearer the gesture than half-way from rest.
+
+Calibration on the default demo corpus (seeds 0-2, 20 fps, motion read back from the BVH files): planted
+events score distance / rest-distance ratios of 0.12-0.2, except the nod, whose quick down-up is the
+most sensitive to the generator's timing jitter, at 0.35-0.37; windows at non-trigger times score
+>= 0.93; the closest pair of templates (point, raise) is 0.73 of a rest distance apart. So 0.5 sits in
+a wide gap on both sides. The lag tolerance of +-3 frames keeps the ground truth at a rate of 1.0 up to
+3 frames of delay; at 8 frames (0.4 s) the rate is 0.
 
 Everything here is plain numpy; templates come from the same gesture definitions the generator uses.
 """
@@ -77,8 +81,15 @@ def onset_distances(rotations: np.ndarray, onset_seconds: float, templates: Mapp
     A window running past the last frame holds the last frame, as a system's output may end early.
     """
     names, flat, _ = _stack(templates)
-    return _distances(np.asarray(rotations, dtype=np.float64).reshape(len(rotations), -1),
-                      onset_seconds, flat, fps, max_lag_frames, names)
+    return _distances(_frames(rotations), onset_seconds, flat, fps, max_lag_frames, names)
+
+
+def _frames(rotations: np.ndarray) -> np.ndarray:
+    """(F, 15, 3, 3) -> (F, 135), refusing anything else."""
+    rotations = np.asarray(rotations, dtype=np.float64)
+    if rotations.ndim != 4 or rotations.shape[1:] != (15, 3, 3):
+        raise ValueError(f"rotations must be (F, 15, 3, 3), got {rotations.shape}")
+    return rotations.reshape(len(rotations), -1)
 
 
 def _distances(frames: np.ndarray, onset_seconds: float, flat: np.ndarray, fps: float,
@@ -102,11 +113,8 @@ def classify_onsets(rotations: np.ndarray, onsets_seconds: Sequence[float],
     None when the nearest template is not within `accept_ratio` of its rest distance (module docstring),
     or when the onset lies past the end of the motion.
     """
-    rotations = np.asarray(rotations, dtype=np.float64)
-    if rotations.ndim != 4 or rotations.shape[1:] != (15, 3, 3):
-        raise ValueError(f"rotations must be (F, 15, 3, 3), got {rotations.shape}")
+    frames = _frames(rotations)
     names, flat, rest_distance = _stack(templates)
-    frames = rotations.reshape(len(rotations), -1)
     out: list[str | None] = []
     for onset in onsets_seconds:
         d = _distances(frames, float(onset), flat, fps, max_lag_frames, names)

@@ -10,13 +10,15 @@ translator that learns "this word -> this token" can then reproduce the gesture,
 `g2v.demo.relation` can look for it at a known place.
 
 Word timing follows the Trinity transcripts' statistics loosely: words last 0.2-0.5 s (longer words
-longer), often touch their neighbour, pauses between sentences last 0.4-1.5 s. All times are rounded
-to milliseconds, the resolution of the transcript files.
+longer), often touch their neighbour, pauses between sentences last 0.4-1.5 s (up to 1.8 s where a
+trigger word opening the next sentence waits for its onset). All times are rounded to milliseconds,
+the resolution of the transcript files.
 
 Trigger density: each of the six triggers must occur >= 15 times in the default 5-minute corpus, i.e.
-one planted event every ~3 s. Since an event and its gap take >= 2 s and a sentence with its pause
-about 3 s, most sentences carry a trigger (`TRIGGER_CLAUSE_SHARE`), and a trigger word is drawn from a
-shuffled deck of all six so that the counts stay balanced.
+one planted event every ~3 s. An event and its gap take >= 2 s and a sentence with its pause about
+2.5-3 s, so most sentences must carry a trigger: with `TRIGGER_CLAUSE_SHARE` = 0.85 about 89 % do
+(a third, as one might wish for, would give only ~5 events per trigger). Trigger words are dealt from
+shuffled decks of all six, so the counts stay balanced: 15-19 per trigger for seeds 0-29.
 """
 from __future__ import annotations
 

@@ -62,7 +62,7 @@ class TranslatorConfig:
     first_token: str = "given"    # "given" (released code) | "predict" (from a START symbol)
     freeze_embeddings: bool = False
     word_chunk_index: bool = False
-    n_chunks: int = 6             # tokens per window (word chunk ids are clipped to [0, n_chunks))
+    n_chunks: int = 6             # tokens per window T (word chunk ids are clipped to [0, T))
     chunk_index_dim: int = 16
     chunk_seconds: float = 1.0    # duration of one token's chunk (20 frames at 20 fps)
 
@@ -291,8 +291,10 @@ class Translator(nn.Module):
                  ) -> torch.Tensor | tuple[torch.Tensor, GenerationContext]:
         """Tokens (B, T) for each window of words, in eval mode (dropout off).
 
-        first_token (B,): token 0 in "given" mode (required there unless `context` is given).
-        context: the previous window's GenerationContext; its last token becomes token 0.
+        first_token (B,): token 0 in "given" mode (required there unless `context` is given);
+            in "predict" mode, if passed, it replaces the predicted token 0.
+        context: the previous window's GenerationContext; its last token becomes token 0
+            (it takes precedence over first_token).
         return_context: also return the context for the next window.
         """
         if T < 1:

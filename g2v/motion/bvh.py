@@ -411,7 +411,7 @@ def _parse_motion_header(data: bytes, after_motion: int, motion_line: int,
 
 
 # Pieces of about this many bytes are parsed at a time: memory stays near the file plus the values array.
-_PIECE_BYTES = 8 << 20
+_PIECE_BYTES = 4 << 20
 
 
 def _parse_values(data: bytes, start: int, first_line: int, n_frames: int, n_channels: int,
@@ -456,13 +456,18 @@ def _parse_values_fast(data: bytes, start: int, n_frames: int, n_channels: int) 
         if table is None:
             return None
         pos = end
-        n = table.num_rows
-        if row + n > n_frames:
+        if row + table.num_rows > n_frames:
             return None
-        for i in range(n_channels):
-            out[row:row + n, i] = table.column(i).to_numpy()
-        row += n
-    if row != n_frames or not np.isfinite(out).all():
+        # Each record batch becomes one row-major tensor in C++, copied in one go: far cheaper in time
+        # and memory than 200-odd column conversions.
+        for batch in table.to_batches():
+            n = batch.num_rows
+            block = np.asarray(batch.to_tensor(row_major=True))
+            if not np.isfinite(block).all():
+                return None
+            out[row:row + n] = block
+            row += n
+    if row != n_frames:
         return None
     return out
 
@@ -480,14 +485,14 @@ def _read_piece(buf: memoryview, n_channels: int, pad: bool):
     try:
         table = pacsv.read_csv(
             pa.py_buffer(buf),
-            read_options=pacsv.ReadOptions(column_names=names, block_size=max(1 << 20, len(buf) // 2 + 1)),
+            read_options=pacsv.ReadOptions(column_names=names, block_size=1 << 20, use_threads=False),
             parse_options=pacsv.ParseOptions(delimiter=" ", quote_char=False, ignore_empty_lines=True),
             convert_options=pacsv.ConvertOptions(column_types=types))
     except (pa.ArrowInvalid, pa.ArrowTypeError):
         return None
     if any(table.column(i).null_count for i in range(n_channels)):
         return None  # empty fields or NaN spelled as text
-    return table
+    return table.drop_columns(["_pad"]) if pad else table
 
 
 def _parse_values_careful(data: bytes, start: int, first_line: int, n_frames: int, n_channels: int,

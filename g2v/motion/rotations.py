@@ -18,9 +18,11 @@ import numpy as np
 ORDERS: tuple[str, ...] = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
-# Below this |cos(middle angle)| the first and last axes coincide (gimbal lock). The threshold balances the
-# O(eps / cos) error of the general formulas against the O(cos) error of fixing the last angle to 0.
-_GIMBAL_COS = 1e-7
+# Below this |cos(middle angle)| the first and last angles are found from their well-conditioned sum
+# (the switch point balances O(eps / cos) errors of the general formulas against O(cos^2) of the sum's);
+# below _LOCKED_COS they are indistinguishable (gimbal lock) and the last angle is set to 0.
+_NEAR_GIMBAL_COS = 5e-6
+_LOCKED_COS = 1e-12
 
 
 def _perm_and_sign(order: str) -> tuple[tuple[int, int, int], float]:
@@ -101,20 +103,28 @@ def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
     (i, j, k), s = _perm_and_sign(order)
     # Entries of the equivalent XYZ matrix.
     r00, r01, r02 = R[..., i, i], R[..., i, j], R[..., i, k]
-    r11, r12 = R[..., j, j], R[..., j, k]
-    r21, r22 = R[..., k, j], R[..., k, k]
+    r10, r11, r12 = R[..., j, i], R[..., j, j], R[..., j, k]
+    r22 = R[..., k, k]
     cos_b = np.hypot(r00, r01)
     b = np.arctan2(r02, cos_b)
     a = np.arctan2(-r12, r22)
     c = np.arctan2(-r01, r00)
-    locked = cos_b < _GIMBAL_COS
-    if np.any(locked):
-        # With c = 0, R = Rx(a) Ry(b) and its middle column is (0, cos a, sin a) whatever b is.
-        a = np.where(locked, np.arctan2(r21, r11), a)
-        c = np.where(locked, 0.0, c)
+    near = cos_b < _NEAR_GIMBAL_COS
+    if np.any(near):
+        # Near the lock a and c are ill-conditioned on their own but a + sin(b) c is not: its sine and cosine
+        # are R[1,0] and R[1,1] up to O(cos(b)^2). Taking c from the general formula and a from that sum
+        # keeps the matrix right to ~1e-10 on both sides of the switch.
+        c = np.where(cos_b < _LOCKED_COS, 0.0, c)
+        total = np.arctan2(r10, r11)
+        a = np.where(near, np.where(r02 >= 0, total - c, c - total), a)
+        a = np.where(near, _wrap_pi(a), a)
     out = np.stack([a, b, c], axis=-1)
     out = np.rad2deg(out)
     return -out if s < 0 else out
+
+
+def _wrap_pi(x: np.ndarray) -> np.ndarray:
+    return np.pi - (np.pi - x) % (2 * np.pi)
 
 
 def _wrap180(x: np.ndarray) -> np.ndarray:

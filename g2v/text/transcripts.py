@@ -43,7 +43,7 @@ GENTLE_UNALIGNED = ("interpolate", "skip")
 PathLike = str | Path
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # Shared helpers
 
 
@@ -109,7 +109,7 @@ def _is_number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # Google Speech-to-Text JSON
 
 _GOOGLE_TIME = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|nan|inf|-inf)s?\s*$",
@@ -197,7 +197,7 @@ def read_google_json(path: PathLike) -> pd.DataFrame:
     return _google_from_data(path, _load_json(path, _read_text(path)))
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # start end word(s) lines
 
 _TSV_HEADERS = ({"start", "start_time", "begin"}, {"end", "end_time", "stop"})
@@ -245,7 +245,7 @@ def read_tsv(path: PathLike) -> pd.DataFrame:
     return _tsv_from_text(path, _read_text(path))
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # Praat TextGrid
 #
 # Both of Praat's text formats hold the same sequence of values; the long one adds labels
@@ -389,7 +389,7 @@ def read_textgrid(path: PathLike, tier: str = "words") -> pd.DataFrame:
     return _textgrid_from_text(path, _read_text(path), tier)
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # Gentle JSON
 
 
@@ -471,7 +471,7 @@ def read_gentle_json(path: PathLike, unaligned: str = "interpolate") -> pd.DataF
     return _gentle_from_data(path, _load_json(path, _read_text(path)), unaligned)
 
 
-# ---------------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------------------
 # Dispatch
 
 

@@ -101,6 +101,8 @@ def train_fgd_extractor(windows_train: np.ndarray, windows_val: np.ndarray, *, e
         raise ValueError("need at least 2 training windows (batch norm needs batches of >= 2)")
     if epochs < 1:
         raise ValueError(f"epochs must be >= 1, got {epochs}")
+    if batch_size < 2:
+        raise ValueError(f"batch_size must be >= 2 for batch norm, got {batch_size}")
 
     seed_everything(seed)
     dev = resolve_device(device)

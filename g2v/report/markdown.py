@@ -1,0 +1,116 @@
+"""report.md of the evaluate stage: Table I, what each column means and how it was measured, the planted-gesture
+detail of the demo corpus, and the figures and video by relative path (the report lives beside them).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+
+import pandas as pd
+
+from g2v.report.style import GROUND_TRUTH, system_label
+from g2v.report.tables import format_number, table1_markdown
+
+# The paper's Table I on the Trinity test set (Yazdian et al. 2022), for orientation: another corpus, another
+# scale, so only the ordering between systems carries over.
+PAPER_TABLE1 = ("Paper (Trinity test set): Gesture2Vec FGD 85.4, PPL_MT 118, Hellinger velocity 0.051, "
+                "acceleration 0.065, diversity 0.527, BLEU-4 0.028; BT FGD 139.1, PPL_MT 26, 0.099, 0.165, "
+                "0.774, 0.014.")
+
+
+@dataclass
+class ReportInfo:
+    clips: list[str]
+    seconds: float                  # test motion per system, all clips together
+    fps: float
+    chunk_len: int
+    codebook_size: int
+    bin_width: float
+    max_values: dict[str, float]    # histogram range per kind (velocity, acceleration)
+    fgd_window: int
+    fgd_stride: int
+    fgd_windows: int                # real windows FGD compares against
+    dae: bool
+    curve_stages: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _value(metrics: pd.DataFrame, system: str, metric: str) -> float:
+    rows = metrics[(metrics["system"] == system) & (metrics["metric"] == metric)]
+    return float(rows["value"].iloc[0]) if len(rows) else math.nan
+
+
+def _notes(metrics: pd.DataFrame, info: ReportInfo) -> list[str]:
+    codec = "DAE encoder" if info.dae else "features as they are (DAE disabled)"
+    w = format_number(info.bin_width)
+    lines = [
+        f"- Jerk and acceleration: mean ± std over the {len(info.clips)} test clips of the per-clip average "
+        f"magnitude (third and second differences of the joint positions × fps^n, mean over frames, then "
+        f"joints), at {info.fps:g} fps.",
+        f"- Hellinger vel. / acc.: distance between the system's and the ground truth's histograms of per-joint "
+        f"speed (bins of {w} cm/s up to {format_number(info.max_values['velocity'])}) and acceleration (bins of "
+        f"{w} cm/s² up to {format_number(info.max_values['acceleration'])}); values beyond the last edge are "
+        "dropped, as in the GENEA evaluation.",
+        f"- FGD: Fréchet distance between Gaussians of the FGD extractor's features of {info.fgd_window}-frame "
+        f"windows every {info.fgd_stride} frames ({info.fgd_windows} windows per system).",
+        f"- PPL_MT, diversity, BLEU-4: on VQ-VAE tokens of each system's motion (rotations -> standardiser -> "
+        f"{codec} -> non-overlapping {info.chunk_len}-frame chunks -> codebook of {info.codebook_size}): "
+        "perplexity of the token histogram, Hellinger distance to the ground truth's token histogram, and "
+        "BLEU-4 of each clip's token sequence against the ground truth's (mean ± std over clips).",
+    ]
+    if "planted_rate" in set(metrics["metric"]):
+        lines.append("- Planted rate (demo corpus only): share of trigger words at which the motion performs the "
+                     "gesture the corpus planted there (g2v/demo/relation.py; the ground truth is the ceiling).")
+    lines.append(f"- {system_label(GROUND_TRUTH)} is the reference row: its Hellinger distances, FGD and "
+                 "diversity are 0 and its BLEU-4 is 1 by construction.")
+    beyond = [(s, _value(metrics, s, "acceleration_beyond_bins")) for s in dict.fromkeys(metrics["system"])]
+    truth_beyond = dict(beyond).get(GROUND_TRUTH, math.nan)
+    if truth_beyond > 0.05:
+        lines.append(f"- {100 * truth_beyond:.0f} % of the ground truth's joint-frame accelerations lie beyond "
+                     f"{format_number(info.max_values['acceleration'])} cm/s² and are not in the histogram; "
+                     "raise `evaluate.hist_max_acceleration` to include them.")
+    lines.append(f"- {PAPER_TABLE1}")
+    return lines
+
+
+def _planted_table(planted: Mapping[str, dict]) -> list[str]:
+    gestures = sorted({g for d in planted.values() if d for g in d["per_gesture"]})
+    if not gestures:
+        return ["No planted-gesture events fall in the test clips."]
+    lines = ["| System | events | " + " | ".join(gestures) + " |",
+             "|:---|---:|" + "---:|" * len(gestures)]
+    for s, d in planted.items():
+        cells = [format_number(d["per_gesture"].get(g)) if d["per_gesture"].get(g) is not None else "-"
+                 for g in gestures]
+        lines.append(f"| {system_label(s)} | {d['n_events']} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def report_markdown(metrics: pd.DataFrame, info: ReportInfo, *, figures: Mapping[str, str],
+                    video: str | None = None, planted: Mapping[str, dict] | None = None) -> str:
+    """The report; `figures` maps velocity / acceleration / codebook / curves to file names beside report.md."""
+    md = ["# Gesture2Vec evaluation", "",
+          f"Test clips: {', '.join(info.clips)} ({info.seconds:.1f} s of motion per system at {info.fps:g} fps).",
+          "", "## Table I", "", table1_markdown(metrics), "", *_notes(metrics, info), ""]
+    if planted:
+        md += ["## Planted gestures", "", "Share of each planted gesture's trigger events performed, per system:",
+               "", *_planted_table(planted), ""]
+    if "velocity" in figures or "acceleration" in figures:
+        md += ["## Kinematics", ""]
+        for key, caption in (("velocity", "Joint speed"), ("acceleration", "Joint acceleration")):
+            if key in figures:
+                md += [f"![{caption} histograms]({figures[key]})", ""]
+    if "codebook" in figures:
+        md += ["## Codebook usage", "", f"![Codebook usage]({figures['codebook']})", ""]
+    if "curves" in figures:
+        md += ["## Training curves", "", f"Stages: {', '.join(info.curve_stages)}.", "",
+               f"![Training curves]({figures['curves']})", ""]
+    if video is not None:
+        md += ["## Video", ""]
+        # Markdown viewers embed a GIF as an image; an MP4 is a link.
+        md += [f"![Stick figures]({video})" if video.endswith(".gif") else
+               f"Stick figures of the ground truth, the proposed model and BT: [{video}]({video})", ""]
+    return "\n".join(md)

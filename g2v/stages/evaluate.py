@@ -1,0 +1,299 @@
+"""evaluate: objective metrics of every system on the test clips, and the report (the paper's Table I).
+
+Reads:  ingest (clips.parquet, words.parquet, skeletons.json, relation.json for the demo corpus), preprocess
+        (frames.parquet, clips.parquet, standardiser.npz, joint_map.json), dae (model.pt or disabled.json),
+        vqvae (model.pt), the systems generate (as "proposed"), baseline_bt, baseline_mean, baseline_random
+        (poses.parquet each, g2v/systems.py), fgd_extractor (model.pt); training curves (curve.parquet) of dae,
+        vqvae, translator, fgd_extractor and baseline_bt where they exist; params `evaluate`,
+        `vqvae.chunk_len`.
+Writes: metrics.parquet     system, metric, value, std (NaN where a metric has no spread over clips)
+        metrics.json        {"metrics": {system: {metric: {"value", "std"}}}, "planted": {system: detail},
+                            "info": {...}}
+        histograms.parquet  system, kind (velocity | acceleration), bin_start, bin_end, count
+        tokens.parquet      system, clip, chunk, token (the VQ-VAE's token of each non-overlapping chunk)
+        report.md           Table I, notes, and the PNGs (and video) below by relative path
+        velocity_histogram.png, acceleration_histogram.png, codebook_usage.png, training_curves.png,
+        video.mp4 (video.gif when MP4 writing fails; none with `evaluate.video: false`)
+
+Every system's motion, ground truth included, goes through the same path: rotations (F, 15, 3, 3) -> joint
+positions by forward kinematics of the clip's own skeleton (g2v.motion.canonical), and rotations -> features ->
+the training standardiser -> DAE encoder -> n-frame chunks -> VQ-VAE tokens. The ground truth is therefore the
+reference row, as in the paper: Hellinger 0, FGD 0, diversity 0 and BLEU-4 1 by construction.
+"""
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from g2v.demo.relation import planted_rate
+from g2v.metrics.fgd import fgd
+from g2v.metrics.kinematic import (acceleration_histogram, average_acceleration, average_jerk, hellinger,
+                                   histogram_edges, over_sequences, velocity_histogram)
+from g2v.metrics.tokens import diversity, mean_bleu4, perplexity, token_histogram
+from g2v.motion.canonical import canonical_positions, features_from_rotations
+from g2v.models.latents import encode_frames, load_frame_codec
+from g2v.models.vqvae import VQVAE, VQVAEConfig
+from g2v.report.markdown import ReportInfo, report_markdown
+from g2v.report.plots import plot_codebook_usage, plot_histograms, plot_training_curves
+from g2v.report.style import GROUND_TRUTH
+from g2v.report.tables import table1_records
+from g2v.report.video import StickFigureVideo, Word, stick_bones, write_video
+from g2v.systems import CorpusContext, ground_truth, load_corpus_context, read_system
+from g2v.train.common import load_model
+from g2v.train.fgd import extract_features, load_fgd_extractor
+from g2v.train.vqvae import tokenize
+
+# System id -> the stage whose artifact holds its motion; the ground truth comes from preprocess.
+SYSTEM_STAGES = {"proposed": "generate", "baseline_bt": "baseline_bt", "baseline_mean": "baseline_mean",
+                 "baseline_random": "baseline_random"}
+CURVE_STAGES = ("dae", "vqvae", "translator", "fgd_extractor", "baseline_bt")
+VIDEO_SYSTEMS = (GROUND_TRUTH, "proposed", "baseline_bt")
+KINDS = ("velocity", "acceleration")
+
+
+@dataclass
+class SystemData:
+    rotations: dict[str, np.ndarray]   # clip -> (F, 15, 3, 3)
+    positions: dict[str, np.ndarray]   # clip -> (F, J, 3) in the file's units
+    tokens: dict[str, np.ndarray]      # clip -> (F // n,) int64
+
+
+@dataclass
+class TokenModels:
+    codec: object        # the DAE, or None when disabled
+    vqvae: VQVAE
+    chunk_len: int
+
+    @property
+    def codebook_size(self) -> int:
+        return int(self.vqvae.config.codebook_size)
+
+
+def load_systems(ctx, corpus: CorpusContext, clips: list[str]) -> dict[str, dict[str, np.ndarray]]:
+    """system id -> clip -> rotations, ground truth first; every system must have every test clip."""
+    systems = {GROUND_TRUTH: ground_truth(ctx.input("preprocess"), corpus, clips)}
+    for system, stage in SYSTEM_STAGES.items():
+        motions = read_system(ctx.input(stage))
+        missing = [c for c in clips if c not in motions]
+        if missing:
+            raise ValueError(f"evaluate: system {system} ({ctx.input(stage) / 'poses.parquet'}) has no motion "
+                             f"for test clips {missing}")
+        systems[system] = {c: motions[c] for c in clips}
+    return systems
+
+
+def positions_of(corpus: CorpusContext, motions: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    out = {}
+    for clip, R in motions.items():
+        info = corpus.clip(clip)
+        out[clip], _ = canonical_positions(info.skeleton, info.joint_map, R)
+    return out
+
+
+def tokens_of(corpus: CorpusContext, models: TokenModels, motions: Mapping[str, np.ndarray]
+              ) -> dict[str, np.ndarray]:
+    """clip -> tokens of the non-overlapping n-frame chunks from frame 0 (a last partial chunk is dropped)."""
+    n = models.chunk_len
+    out = {}
+    for clip, R in motions.items():
+        x = corpus.standardiser.apply(features_from_rotations(np.asarray(R, dtype=np.float64)))
+        z = encode_frames(models.codec, x)                                # (F, D)
+        m = len(z) // n
+        out[clip] = tokenize(models.vqvae, z[:m * n].reshape(m, n, -1))  # (m,)
+    return out
+
+
+def system_data(corpus: CorpusContext, models: TokenModels, motions: Mapping[str, np.ndarray]) -> SystemData:
+    return SystemData(dict(motions), positions_of(corpus, motions), tokens_of(corpus, models, motions))
+
+
+def kinematic_histograms(positions: Mapping[str, np.ndarray], fps: float, bin_width: float,
+                         max_values: Mapping[str, float]) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """Counts summed over clips per kind, and the share of joint-frames beyond each histogram's last edge."""
+    counts, beyond = {}, {}
+    for kind, order, hist in (("velocity", 1, velocity_histogram), ("acceleration", 2, acceleration_histogram)):
+        c = sum(hist(P, fps, bin_width, max_values[kind]) for P in positions.values())
+        total = sum(max(0, P.shape[0] - order) * P.shape[1] for P in positions.values())
+        counts[kind] = np.asarray(c, dtype=np.int64)
+        beyond[kind] = 1.0 - float(counts[kind].sum()) / total if total else math.nan
+    return counts, beyond
+
+
+def _hellinger_or_nan(p: np.ndarray, q: np.ndarray) -> float:
+    # An empty histogram (every value beyond the last edge) has no distribution to compare.
+    return hellinger(p, q) if p.sum() > 0 and q.sum() > 0 else math.nan
+
+
+def system_metrics(data: SystemData, truth: SystemData, *, fps: float, bin_width: float,
+                   max_values: Mapping[str, float], fgd_features: np.ndarray, truth_features: np.ndarray,
+                   codebook_size: int, relation: Mapping | None, clips: list[str]
+                   ) -> tuple[dict[str, tuple[float, float]], dict[str, np.ndarray], dict | None]:
+    """metric -> (value, std), the system's histograms, and its planted-gesture detail (None without one)."""
+    nan = math.nan
+    out: dict[str, tuple[float, float]] = {}
+    out["jerk"] = over_sequences([average_jerk(data.positions[c], fps) for c in clips])
+    out["acceleration"] = over_sequences([average_acceleration(data.positions[c], fps) for c in clips])
+    counts, beyond = kinematic_histograms(data.positions, fps, bin_width, max_values)
+    truth_counts, _ = kinematic_histograms(truth.positions, fps, bin_width, max_values)
+    for kind in KINDS:
+        out[f"hellinger_{kind}"] = (_hellinger_or_nan(counts[kind], truth_counts[kind]), nan)
+        out[f"{kind}_beyond_bins"] = (beyond[kind], nan)
+    out["fgd"] = (fgd(truth_features, fgd_features), nan)
+    all_tokens = np.concatenate([data.tokens[c] for c in clips])
+    truth_tokens = np.concatenate([truth.tokens[c] for c in clips])
+    p, q = token_histogram(all_tokens, codebook_size), token_histogram(truth_tokens, codebook_size)
+    out["ppl_mt"] = (perplexity(p), nan)
+    out["diversity"] = (diversity(p, q), nan)
+    out["codes_used"] = (float(np.count_nonzero(p)), nan)
+    bleu = [mean_bleu4([truth.tokens[c]], [data.tokens[c]]) for c in clips]
+    out["bleu4"] = over_sequences(bleu)
+    planted = None
+    if relation is not None:
+        planted = planted_rate(data.rotations, relation, fps, clips)
+        out["planted_rate"] = (nan if planted["rate"] is None else float(planted["rate"]), nan)
+    return out, counts, planted
+
+
+def metrics_frame(per_system: Mapping[str, Mapping[str, tuple[float, float]]]) -> pd.DataFrame:
+    rows = [{"system": s, "metric": m, "value": float(v), "std": float(sd)}
+            for s, metrics in per_system.items() for m, (v, sd) in metrics.items()]
+    return pd.DataFrame(rows, columns=["system", "metric", "value", "std"])
+
+
+def histograms_frame(per_system: Mapping[str, Mapping[str, np.ndarray]], edges: Mapping[str, np.ndarray]
+                     ) -> pd.DataFrame:
+    parts = [pd.DataFrame({"system": s, "kind": kind, "bin_start": edges[kind][:-1], "bin_end": edges[kind][1:],
+                           "count": counts[kind]})
+             for s, counts in per_system.items() for kind in KINDS]
+    return pd.concat(parts, ignore_index=True)
+
+
+def tokens_frame(data: Mapping[str, SystemData]) -> pd.DataFrame:
+    parts = [pd.DataFrame({"system": s, "clip": clip, "chunk": np.arange(len(t), dtype=np.int32), "token": t})
+             for s, d in data.items() for clip, t in d.tokens.items()]
+    return pd.concat(parts, ignore_index=True)
+
+
+def _json_number(v: float) -> float | None:
+    return None if isinstance(v, float) and math.isnan(v) else v
+
+
+def training_curves(ctx) -> dict[str, pd.DataFrame]:
+    curves = {}
+    for stage in CURVE_STAGES:
+        path = ctx.input(stage) / "curve.parquet"
+        if path.is_file():
+            curves[stage] = pd.read_parquet(path)
+    return curves
+
+
+def clip_words(words: pd.DataFrame, clip: str) -> list[Word]:
+    rows = words[words["clip"] == clip].sort_values("start")
+    return [Word(str(r.word), float(r.start), float(r.end)) for r in rows.itertuples(index=False)]
+
+
+def make_video(ctx, corpus: CorpusContext, data: Mapping[str, SystemData], clip: str, seconds: float,
+               words: pd.DataFrame) -> Path:
+    info = corpus.clip(clip)
+    bones = stick_bones(info.skeleton, info.joint_map, corpus.positions_joints)
+    panels = {s: data[s].positions[clip] for s in VIDEO_SYSTEMS if s in data}
+    video = StickFigureVideo(panels, bones, corpus.fps, positions_joints=corpus.positions_joints,
+                             words=clip_words(words, clip), title=f"{clip}, front view", seconds=seconds)
+    return write_video(video, ctx.out / "video", log=ctx.log)
+
+
+def _video_clip(p: dict, clips: list[str]) -> str:
+    wanted = str(p.get("video_clip") or "")
+    if not wanted:
+        return clips[0]
+    if wanted not in clips:
+        raise ValueError(f"evaluate.video_clip: {wanted!r} is not a test clip ({', '.join(clips)})")
+    return wanted
+
+
+def run(ctx) -> dict:
+    p = ctx.params["evaluate"]
+    n = int(ctx.params["vqvae"]["chunk_len"])
+    ingest = ctx.input("ingest")
+    corpus = load_corpus_context(ingest, ctx.input("preprocess"))
+    clips = corpus.test_clips()
+    if not clips:
+        raise ValueError("evaluate: the corpus has no test clips (data.test)")
+    fps = corpus.fps
+    relation_path = ingest / "relation.json"
+    relation = json.loads(relation_path.read_text()) if relation_path.is_file() else None
+
+    models = TokenModels(load_frame_codec(ctx.input("dae")),
+                         load_model(ctx.input("vqvae") / "model.pt", VQVAE, VQVAEConfig), n)
+    if models.vqvae.config.chunk_len != n:
+        raise ValueError(f"evaluate: the VQ-VAE was trained on {models.vqvae.config.chunk_len}-frame chunks, "
+                         f"vqvae.chunk_len is {n}")
+    extractor = load_fgd_extractor(ctx.input("fgd_extractor") / "model.pt")
+    bin_width = float(p["hist_bin_width"])
+    max_values = {"velocity": float(p["hist_max_velocity"]), "acceleration": float(p["hist_max_acceleration"])}
+    edges = {k: histogram_edges(bin_width, max_values[k]) for k in KINDS}
+
+    data = {s: system_data(corpus, models, m) for s, m in load_systems(ctx, corpus, clips).items()}
+    truth = data[GROUND_TRUTH]
+    stride = int(p["fgd_stride"])
+    features = {s: extract_features(extractor, [d.positions[c] for c in clips], stride=stride)
+                for s, d in data.items()}
+    per_system, hists, planted = {}, {}, {}
+    for s, d in data.items():
+        per_system[s], hists[s], planted[s] = system_metrics(
+            d, truth, fps=fps, bin_width=bin_width, max_values=max_values, fgd_features=features[s],
+            truth_features=features[GROUND_TRUTH], codebook_size=models.codebook_size, relation=relation,
+            clips=clips)
+        ctx.log(f"{s}: FGD {per_system[s]['fgd'][0]:.3f}, PPL {per_system[s]['ppl_mt'][0]:.1f}")
+
+    metrics = metrics_frame(per_system)
+    metrics.to_parquet(ctx.out / "metrics.parquet", index=False)
+    histograms_frame(hists, edges).to_parquet(ctx.out / "histograms.parquet", index=False)
+    tokens_frame(data).to_parquet(ctx.out / "tokens.parquet", index=False)
+
+    figures = {
+        "velocity": plot_histograms({s: h["velocity"] for s, h in hists.items()}, edges["velocity"],
+                                    ctx.out / "velocity_histogram.png", title="Joint speed on the test clips",
+                                    xlabel="speed (cm/s)"),
+        "acceleration": plot_histograms({s: h["acceleration"] for s, h in hists.items()}, edges["acceleration"],
+                                        ctx.out / "acceleration_histogram.png",
+                                        title="Joint acceleration on the test clips",
+                                        xlabel="acceleration (cm/s²)"),
+        "codebook": plot_codebook_usage({s: np.concatenate([data[s].tokens[c] for c in clips])
+                                         for s in (GROUND_TRUTH, "proposed")},
+                                        models.codebook_size, ctx.out / "codebook_usage.png"),
+    }
+    curves = training_curves(ctx)
+    if curves:
+        figures["curves"] = plot_training_curves(curves, ctx.out / "training_curves.png")
+    video = None
+    if p["video"]:
+        clip = _video_clip(p, clips)
+        video = make_video(ctx, corpus, data, clip, float(p["video_seconds"]),
+                           pd.read_parquet(ingest / "words.parquet"))
+        ctx.log(f"video of {clip}: {video.name}")
+
+    info = ReportInfo(clips=clips, seconds=float(sum(len(truth.rotations[c]) for c in clips) / fps), fps=fps,
+                      chunk_len=n, codebook_size=models.codebook_size, bin_width=bin_width,
+                      max_values=max_values, fgd_window=extractor.config.window, fgd_stride=stride,
+                      fgd_windows=int(len(features[GROUND_TRUTH])), dae=models.codec is not None,
+                      curve_stages=list(curves))
+    markdown = report_markdown(metrics, info, figures={k: v.name for k, v in figures.items()},
+                               video=None if video is None else video.name,
+                               planted=planted if relation is not None else None)
+    (ctx.out / "report.md").write_text(markdown, encoding="utf-8")
+    (ctx.out / "metrics.json").write_text(json.dumps({
+        "metrics": {s: {m: {"value": _json_number(v), "std": _json_number(sd)} for m, (v, sd) in ms.items()}
+                    for s, ms in per_system.items()},
+        "planted": planted if relation is not None else {},
+        "info": info.as_dict(),
+    }, indent=1), encoding="utf-8")
+    ctx.table("table1", table1_records(metrics))
+    ctx.report("report", markdown)
+    return {f"{r.system}.{r.metric}": _json_number(float(r.value)) for r in metrics.itertuples(index=False)}
