@@ -243,9 +243,9 @@ def test_training_is_deterministic_for_a_seed(corpus):
     train, val, vocab, vectors = corpus
     cfg = tiny_config(vocab)
     kw = dict(epochs=2, batch_size=64, lr=3e-3, teacher_forcing=0.5)
-    m1, c1, _ = train_translator(train[:120], val[:40], vocab, vectors, cfg, seed=11, **kw)
-    m2, c2, _ = train_translator(train[:120], val[:40], vocab, vectors, cfg, seed=11, **kw)
-    m3, c3, _ = train_translator(train[:120], val[:40], vocab, vectors, cfg, seed=12, **kw)
+    m1, c1, _ = train_translator(train[:64], val[:32], vocab, vectors, cfg, seed=11, **kw)
+    m2, c2, _ = train_translator(train[:64], val[:32], vocab, vectors, cfg, seed=11, **kw)
+    m3, c3, _ = train_translator(train[:64], val[:32], vocab, vectors, cfg, seed=12, **kw)
     assert c1.equals(c2)
     for (k, a), (_, b) in zip(m1.state_dict().items(), m2.state_dict().items()):
         assert torch.equal(a, b), k

@@ -16,6 +16,8 @@ import math
 import os
 import re
 import tempfile
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -412,6 +414,9 @@ def _parse_motion_header(data: bytes, after_motion: int, motion_line: int,
 
 # Pieces of about this many bytes are parsed at a time: memory stays near the file plus the values array.
 _PIECE_BYTES = 4 << 20
+# Pieces parsed concurrently. pyarrow releases the GIL; its own thread pool is left off because it can
+# abort the interpreter at exit ("terminate called without an active exception", apache/arrow#34314).
+_WORKERS = 2
 
 
 def _parse_values(data: bytes, start: int, first_line: int, n_frames: int, n_channels: int,
@@ -431,6 +436,36 @@ def _normalise_whitespace(piece: bytes) -> bytes:
     return piece.strip(b" ")
 
 
+def _piece_bounds(data: bytes, start: int) -> list[tuple[int, int]]:
+    bounds = []
+    pos = start
+    while pos < len(data):
+        end = data.find(b"\n", min(pos + _PIECE_BYTES, len(data)))
+        end = len(data) if end < 0 else end + 1
+        bounds.append((pos, end))
+        pos = end
+    return bounds
+
+
+def _parse_piece(data: bytes, pos: int, end: int, n_channels: int) -> np.ndarray | None:
+    """(rows, n_channels) finite values of data[pos:end], or None if the piece is not clean rows of them."""
+    first_end = data.find(b"\n", pos, end)
+    last = (end if first_end < 0 else first_end) - 1
+    if data[last:last + 1] == b"\r":
+        last -= 1
+    table = _read_piece(memoryview(data)[pos:end], n_channels, pad=data[last:last + 1] == b" ")
+    if table is None:
+        table = _read_piece(memoryview(_normalise_whitespace(data[pos:end])), n_channels, pad=False)
+    if table is None:
+        return None
+    # One row-major tensor per record batch, built in C++: far cheaper in time and memory than 200-odd
+    # column conversions.
+    blocks = [np.asarray(batch.to_tensor(row_major=True)) for batch in table.to_batches()]
+    block = blocks[0] if len(blocks) == 1 else np.concatenate(blocks) if blocks else \
+        np.empty((0, n_channels))
+    return block if np.isfinite(block).all() else None
+
+
 def _parse_values_fast(data: bytes, start: int, n_frames: int, n_channels: int) -> np.ndarray | None:
     """Values (F, C), or None where anything is off (the careful parse then decides and explains).
 
@@ -442,31 +477,21 @@ def _parse_values_fast(data: bytes, start: int, n_frames: int, n_channels: int) 
         return None
     out = np.empty((n_frames, n_channels), dtype=np.float64)
     row = 0
-    pos = start
-    while pos < len(data):
-        end = data.find(b"\n", min(pos + _PIECE_BYTES, len(data)))
-        end = len(data) if end < 0 else end + 1
-        first_end = data.find(b"\n", pos, end)
-        last = (end if first_end < 0 else first_end) - 1
-        if data[last:last + 1] == b"\r":
-            last -= 1
-        table = _read_piece(memoryview(data)[pos:end], n_channels, pad=data[last:last + 1] == b" ")
-        if table is None:
-            table = _read_piece(memoryview(_normalise_whitespace(data[pos:end])), n_channels, pad=False)
-        if table is None:
-            return None
-        pos = end
-        if row + table.num_rows > n_frames:
-            return None
-        # Each record batch becomes one row-major tensor in C++, copied in one go: far cheaper in time
-        # and memory than 200-odd column conversions.
-        for batch in table.to_batches():
-            n = batch.num_rows
-            block = np.asarray(batch.to_tensor(row_major=True))
-            if not np.isfinite(block).all():
+    bounds = _piece_bounds(data, start)
+    with ThreadPoolExecutor(max_workers=_WORKERS) as pool:
+        pending: deque = deque()
+        for k in range(len(bounds)):
+            # A short window of pieces in flight keeps memory bounded.
+            while len(pending) < _WORKERS + 1 and k + len(pending) < len(bounds):
+                a, b = bounds[k + len(pending)]
+                pending.append(pool.submit(_parse_piece, data, a, b, n_channels))
+            block = pending.popleft().result()
+            if block is None or row + block.shape[0] > n_frames:
+                for f in pending:
+                    f.cancel()
                 return None
-            out[row:row + n] = block
-            row += n
+            out[row:row + block.shape[0]] = block
+            row += block.shape[0]
     if row != n_frames:
         return None
     return out

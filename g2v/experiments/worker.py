@@ -1,0 +1,56 @@
+"""One point's stages in a child process: `python -m g2v.experiments.worker` < job.json.
+
+The parallel path runs each point in its own process rather than in a thread of the parent: the training
+loops seed torch's global generator (seed_everything) and nn.Dropout and weight initialisation draw from it,
+and that generator is shared by every thread of a process, so two points training side by side in threads
+would interleave their random streams and their results would depend on timing. A process also escapes the
+GIL. Two workers that need the same stage meet at the store's per-key file lock: one computes, the other
+waits and then finds the artifact finished.
+
+The job (stdin, JSON): {"params": the point's full params, "store": dir, "until": stage or null,
+"keys": stage -> the key the parent planned}. Keys are checked before anything runs: a mismatch means the
+code or the raw files changed after the experiment was planned. Each stage's outcome is one stdout line
+"G2V-STAGE {json}"; a failure is one stderr line "G2V-ERROR message" and exit status 1.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+STAGE_PREFIX = "G2V-STAGE "
+ERROR_PREFIX = "G2V-ERROR "
+
+
+def run_job(job: dict) -> None:
+    from g2v.engine.plan import build_plan
+    from g2v.engine.runner import execute
+    from g2v.engine.store import Store
+
+    plan = build_plan(job["params"], Store(job["store"]), until=job.get("until"))
+    planned = job["keys"]
+    if {n: sp.key for n, sp in plan.stages.items()} != planned:
+        changed = sorted(n for n in set(planned) | set(plan.stages)
+                         if planned.get(n) != (plan.stages[n].key if n in plan.stages else None))
+        raise RuntimeError("stage keys changed since the experiment was planned (code or raw files edited?): "
+                           + ", ".join(changed))
+    for name in plan.order:
+        r = execute(plan, name)
+        plan.store.set_latest(name, r.key)
+        line = {"stage": r.stage, "key": r.key, "status": r.status, "seconds": round(r.seconds, 3)}
+        print(STAGE_PREFIX + json.dumps(line), flush=True)
+
+
+def main() -> int:
+    try:
+        run_job(json.load(sys.stdin))
+    except KeyboardInterrupt:
+        print(ERROR_PREFIX + "interrupted", file=sys.stderr, flush=True)
+        return 130
+    except Exception as e:  # the parent reports it as the point's failure, in one line
+        print(ERROR_PREFIX + f"{type(e).__name__}: {e}".replace("\n", " "), file=sys.stderr, flush=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""ingest and preprocess on corpus folders a user points at: real samples, three layouts, malformed input."""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from g2v.engine.runner import execute, run_stages
+from g2v.engine.session import open_plan
+from g2v.errors import StageError
+
+from conftest import TINY
+
+GOOD_JSON = json.dumps([{"alternatives": [{"transcript": "hello there", "words": [
+    {"start_time": "0.1s", "end_time": "0.3s", "word": "Hello"},
+    {"start_time": "0.3s", "end_time": "0.5s", "word": "there."}]}]}])
+
+
+def _cmu(shared_data: Path) -> str:
+    return (shared_data / "cmu" / "example.bvh").read_text()
+
+
+def _trinity(root: Path, bvh: str, transcript: str | None, name: str = "Recording_001") -> Path:
+    (root / "Motion").mkdir(parents=True, exist_ok=True)
+    (root / "Transcripts").mkdir(exist_ok=True)
+    (root / "Motion" / f"{name}.bvh").write_text(bvh)
+    if transcript is not None:
+        (root / "Transcripts" / f"{name}.json").write_text(transcript)
+    return root
+
+
+def _plan(store: Path, corpus: Path, *extra: str):
+    sets = [f"data.corpus={corpus}", "data.val=0", "data.test=0", "preprocess.joint_map=auto", *extra]
+    return open_plan(TINY, sets, store, until="preprocess")
+
+
+def test_real_bvh_with_real_google_transcript(shared_data, tmp_path):
+    corpus = tmp_path / "corpus"
+    shutil.copy(shared_data / "cmu" / "example.bvh", _trinity(corpus, "", None) / "Motion" / "Recording_001.bvh")
+    shutil.copy(shared_data / "genea2020_json" / "jeremy_howard.json", corpus / "Transcripts" / "Recording_001.json")
+    plan = _plan(tmp_path / "store", corpus)
+    with pytest.warns(UserWarning, match="words run to 26.000 s but the motion"):
+        run_stages(plan)
+    ing = plan.store.path("ingest", plan.key("ingest"))
+    clips = pd.read_parquet(ing / "clips.parquet")
+    assert clips.loc[0, "frames"] == 75 and abs(clips.loc[0, "fps"] - 120) < 0.01
+    words = pd.read_parquet(ing / "words.parquet")
+    assert words["norm"].iloc[0] == "deep" and len(words) >= 77
+    pre = plan.store.path("preprocess", plan.key("preprocess"))
+    frames = pd.read_parquet(pre / "frames.parquet")
+    # 75 frames at a frame time of .0083333 s (120.0005 fps) last 0.62500 s: 12.49995 frames at 20 fps.
+    assert len(frames) == 12
+    assert len(frames["features"].iloc[0]) == 135
+    jm = json.loads((pre / "joint_map.json").read_text())
+    assert next(iter(jm["maps"].values()))["name"] == "cmu" and "Spine3" in next(iter(jm["maps"].values()))["missing"]
+
+
+def test_genea2022_layout_with_real_tsv(shared_data, tmp_path):
+    corpus = tmp_path / "corpus"
+    (corpus / "bvh").mkdir(parents=True)
+    (corpus / "tsv").mkdir()
+    shutil.copy(shared_data / "cmu" / "example.bvh", corpus / "bvh" / "talk_01.bvh")
+    shutil.copy(shared_data / "tsv" / "tts_align_process.tsv", corpus / "tsv" / "talk_01.tsv")
+    plan = _plan(tmp_path / "store", corpus)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run_stages(plan)
+    words = pd.read_parquet(plan.store.path("ingest", plan.key("ingest")) / "words.parquet")
+    assert words["word"].iloc[0] == "Nice" and np.isclose(words["start"].iloc[0], 0.13)
+
+
+def test_beat_layout_with_real_textgrid(shared_data, tmp_path):
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    shutil.copy(shared_data / "cmu" / "example.bvh", corpus / "2_scott_0_1_1.bvh")
+    shutil.copy(shared_data / "beat2_textgrid" / "2_scott_0_1_1.TextGrid", corpus / "2_scott_0_1_1.TextGrid")
+    plan = _plan(tmp_path / "store", corpus)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run_stages(plan)
+    clips = pd.read_parquet(plan.store.path("ingest", plan.key("ingest")) / "clips.parquet")
+    assert clips.loc[0, "transcript_file"] == "2_scott_0_1_1.TextGrid" and clips.loc[0, "n_words"] >= 199
+
+
+def _motion_lines(text: str) -> tuple[list[str], int]:
+    lines = text.splitlines()
+    return lines, next(i for i, l in enumerate(lines) if l.startswith("Frame Time")) + 1
+
+
+def _bvh_case(kind: str, text: str) -> str:
+    lines, first = _motion_lines(text)
+    if kind == "truncated":
+        return "\n".join(lines[:first + 10]) + "\n"
+    if kind == "short_row":
+        lines[first + 3] = " ".join(lines[first + 3].split()[:-2])
+    elif kind == "non_numeric":
+        vals = lines[first + 4].split()
+        vals[5] = "abc"
+        lines[first + 4] = " ".join(vals)
+    elif kind == "nan":
+        vals = lines[first + 4].split()
+        vals[5] = "nan"
+        lines[first + 4] = " ".join(vals)
+    elif kind == "extra_rows":
+        lines.append(lines[-1])
+    elif kind == "unbalanced":
+        i = next(i for i, l in enumerate(lines) if l.strip() == "}")
+        del lines[i]
+    elif kind == "unknown_channel":
+        i = next(i for i, l in enumerate(lines) if "CHANNELS 3" in l)
+        lines[i] = lines[i].replace("Xrotation", "Wrotation")
+    elif kind == "no_frame_time":
+        del lines[first - 1]
+    elif kind == "bad_offset":
+        i = next(i for i, l in enumerate(lines) if "OFFSET" in l and i > 5)
+        lines[i] = "OFFSET 1.0 two 3.0"
+    return "\n".join(lines) + "\n"
+
+
+BVH_CASES = ["truncated", "short_row", "non_numeric", "nan", "extra_rows", "unbalanced", "unknown_channel",
+             "no_frame_time", "bad_offset"]
+TRANSCRIPT_CASES = {
+    "json_syntax": '[{"alternatives": [{"words": [}]',  # the only case with a line: JSON's own
+    "json_bad_time": json.dumps([{"alternatives": [{"words": [
+        {"start_time": "zero", "end_time": "0.5s", "word": "hi"}]}]}]),
+    "json_end_before_start": json.dumps([{"alternatives": [{"words": [
+        {"start_time": "0.9s", "end_time": "0.5s", "word": "hi"}]}]}]),
+    "json_not_a_list": json.dumps({"words": 3}),
+    "json_negative": json.dumps([{"alternatives": [{"words": [
+        {"start_time": "-1s", "end_time": "0.5s", "word": "hi"}]}]}]),
+}
+
+
+@pytest.mark.parametrize("kind", BVH_CASES)
+def test_malformed_bvh_fails_clearly_and_leaves_no_artifact(kind, shared_data, tmp_path):
+    corpus = _trinity(tmp_path / "corpus", _bvh_case(kind, _cmu(shared_data)), GOOD_JSON)
+    _expect_clean_failure(tmp_path, corpus, "Recording_001.bvh", line=True)
+
+
+@pytest.mark.parametrize("kind", sorted(TRANSCRIPT_CASES))
+def test_malformed_transcript_fails_clearly_and_leaves_no_artifact(kind, shared_data, tmp_path):
+    corpus = _trinity(tmp_path / "corpus", _cmu(shared_data), TRANSCRIPT_CASES[kind])
+    _expect_clean_failure(tmp_path, corpus, "Recording_001.json", line=False)
+
+
+def test_missing_transcript_is_an_error_by_default_and_a_warning_on_request(shared_data, tmp_path):
+    corpus = _trinity(tmp_path / "corpus", _cmu(shared_data), None)
+    _expect_clean_failure(tmp_path, corpus, "Recording_001.bvh", line=False, match="no transcript")
+    plan = _plan(tmp_path / "store2", corpus, "data.missing_transcript=warn")
+    with pytest.warns(UserWarning, match="no transcript"):
+        execute(plan, "ingest")
+
+
+def test_transcript_overrun_can_be_an_error(shared_data, tmp_path):
+    corpus = _trinity(tmp_path / "corpus", _cmu(shared_data),
+                      (shared_data / "genea2020_json" / "jeremy_howard.json").read_text())
+    _expect_clean_failure(tmp_path, corpus, "Recording_001.json", line=False, match="words run to",
+                          extra=("data.transcript_overrun=error",))
+
+
+def _expect_clean_failure(tmp_path: Path, corpus: Path, name: str, line: bool, match: str | None = None,
+                          extra: tuple[str, ...] = ()) -> None:
+    plan = _plan(tmp_path / "store", corpus, *extra)
+    with pytest.raises(StageError) as err:
+        execute(plan, "ingest")
+    message = str(err.value)
+    assert message.startswith("stage ingest failed: InputError:") and name in message, message
+    if line:
+        assert re.search(re.escape(name) + r":\d+", message), message
+    if match:
+        assert match in message
+    assert not plan.store.path("ingest", plan.key("ingest")).exists()
+    assert not list((plan.store.root / "ingest").glob(".tmp-*"))
