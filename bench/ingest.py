@@ -110,23 +110,43 @@ def motion_block_start_line(path: Path) -> int:
     raise ValueError(f"{path}: no 'Frame Time:' line")
 
 
-def features(path: Path) -> np.ndarray:
-    """The ingest path: read, 15 joints' rotation matrices, 20 fps, standardised (F', 135)."""
-    motion = read_bvh(path)
-    R = motion.rotations(FEATURE_JOINTS)  # (F, 15, 3, 3)
+def _resampler():
+    """g2v.motion.resample.resample_rotations if that module exists yet, else None."""
     try:
         from g2v.motion.resample import resample_rotations
-        R = resample_rotations(R, motion.fps, 20.0, method="interp")
     except ImportError:
-        # Plain linear interpolation on the 20 fps grid (the resampling module is not there yet).
-        u = np.arange(int(np.floor(motion.duration * 20.0))) * (motion.fps / 20.0)
-        u = np.minimum(u, motion.n_frames - 1)
-        lo = np.floor(u).astype(int)
-        hi = np.minimum(lo + 1, motion.n_frames - 1)
-        w = (u - lo)[:, None, None, None]
-        R = (1 - w) * R[lo] + w * R[hi]
+        return None
+    return resample_rotations
+
+
+def _linear_resample(R: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
+    """Plain linear interpolation on the dst_fps grid (stand-in while the resampling module is missing)."""
+    n_dst = int(np.floor((R.shape[0] - 1) * dst_fps / src_fps)) + 1
+    u = np.arange(n_dst) * (src_fps / dst_fps)
+    lo = np.minimum(np.floor(u).astype(int), R.shape[0] - 1)
+    hi = np.minimum(lo + 1, R.shape[0] - 1)
+    w = (u - lo)[:, None, None, None]
+    return (1 - w) * R[lo] + w * R[hi]
+
+
+def features(path: Path, times: dict[str, float] | None = None) -> np.ndarray:
+    """The ingest path: read, 15 joints' rotation matrices, 20 fps, standardised (F', 135)."""
+    times = {} if times is None else times
+    t = time.perf_counter()
+    motion = read_bvh(path)
+    times["read"] = time.perf_counter() - t
+    t = time.perf_counter()
+    R = motion.rotations(FEATURE_JOINTS)  # (F, 15, 3, 3)
+    times["euler->matrix"] = time.perf_counter() - t
+    t = time.perf_counter()
+    resample = _resampler()
+    R = resample(R, motion.fps, 20.0, method="interp") if resample else _linear_resample(R, motion.fps, 20.0)
+    times["resample" if resample else "resample (linear stand-in)"] = time.perf_counter() - t
+    t = time.perf_counter()
     x = R.reshape(R.shape[0], -1)  # (F', 135)
-    return (x - x.mean(axis=0)) / np.maximum(x.std(axis=0), 0.01)
+    x = (x - x.mean(axis=0)) / np.maximum(x.std(axis=0), 0.01)
+    times["standardise"] = time.perf_counter() - t
+    return x
 
 
 def _vm_kb(field: str) -> int:
@@ -141,13 +161,15 @@ def _vm_kb(field: str) -> int:
 def measure(kind: str, path: Path) -> dict:
     import pyarrow.csv  # noqa: F401  (imported before the baseline so it is not counted as work)
     import scipy.interpolate  # noqa: F401
+    _resampler()  # its imports (scipy.signal: seconds when cold) are not ingest work
     base_rss = _vm_kb("VmHWM") / 1024
+    steps: dict[str, float] = {}
     c0 = time.process_time()
     t0 = time.perf_counter()
     if kind == "parse":
         shape = read_bvh(path).values.shape
     elif kind == "features":
-        shape = features(path).shape
+        shape = features(path, steps).shape
     elif kind == "loadtxt":
         shape = np.loadtxt(path, skiprows=motion_block_start_line(path), dtype=np.float64).shape
     else:
@@ -156,7 +178,7 @@ def measure(kind: str, path: Path) -> dict:
     cpu = time.process_time() - c0
     peak = _vm_kb("VmHWM") / 1024
     return {"kind": kind, "wall_s": wall, "cpu_s": cpu, "peak_rss_mb": peak, "base_rss_mb": base_rss,
-            "shape": list(shape)}
+            "shape": list(shape), "steps": steps}
 
 
 def run_fresh(kind: str, path: Path) -> dict:
@@ -190,6 +212,7 @@ def main() -> None:
         above = r["peak_rss_mb"] - r["base_rss_mb"]
         print(f"{labels[kind]:<34}{r['wall_s']:>8.3f}{r['cpu_s']:>8.3f}{mb / r['wall_s']:>8.0f}"
               f"{r['peak_rss_mb']:>13.0f}{above:>12.0f}{above / mb:>8.2f}   shape {tuple(r['shape'])}")
+    print("  (b) by step: " + ", ".join(f"{k} {v:.3f} s" for k, v in best["features"]["steps"].items()))
     lt = best["loadtxt"]["wall_s"]
     print(f"speed-up over np.loadtxt: parse {lt / best['parse']['wall_s']:.1f}x, "
           f"features end to end {lt / best['features']['wall_s']:.1f}x")

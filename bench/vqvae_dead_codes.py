@@ -1,5 +1,5 @@
-"""Does re-seeding dead codes help the VQ-VAE? Trains each quantizer with and without it at the
-paper's sizes (hidden 200, latent 400, codebook 512, chunk 20, batch 128) on a synthetic stream of
+"""Does re-seeding dead codes (and starting the codebook on encoder outputs) help the VQ-VAE?
+Trains each quantizer with and without reseeding, for each codebook start, at the paper's sizes (hidden 200, latent 400, codebook 512, chunk 20, batch 128) on a synthetic stream of
 40-D "DAE codes" and prints PPL_VQ and reconstruction figures.
 
 The stream concatenates motion primitives drawn from a fixed library (smooth low-rank
@@ -49,6 +49,7 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=15)
     ap.add_argument("--stride", type=int, default=10, help="chunk stride (the paper: 10 frames)")
     ap.add_argument("--quantizers", default="soft,hard")
+    ap.add_argument("--inits", default="data,uniform", help="codebook_init values to try")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
@@ -59,18 +60,18 @@ def main() -> None:
     train = make_chunks(stream[:split], 20, args.stride)
     val = make_chunks(stream[split:], 20, args.stride)
     print(f"{len(train)} train chunks, {len(val)} val chunks")
-    print("quantizer reseed  ppl_vq codes_used val_recon token_recon ratio token_ratio reseeded  time")
-    for quantizer in args.quantizers.split(","):
-        for reseed in (False, True):
-            config = VQVAEConfig(quantizer=quantizer, reseed_dead_codes=reseed)
-            start = time.perf_counter()
-            _, _, m = train_vqvae(train, val, config, epochs=args.epochs, batch_size=128, lr=1e-3,
-                                  patience=None, seed=args.seed)
-            print(f"{quantizer:9} {str(reseed):6} {m['ppl_vq']:7.1f} {m['codes_used']:10d} "
-                  f"{m['val_recon_mse']:9.4f} {m['val_token_recon_mse']:11.4f} {m['ratio']:5.3f} "
-                  f"{m['token_ratio']:11.3f} {m['reseeded_total']:8d} {time.perf_counter() - start:5.0f}s",
-                  flush=True)
-
+    print("quantizer init    reseed  ppl_vq codes_used val_recon token_recon ratio token_ratio reseeded  time")
+    runs = [(q, i, r) for q in args.quantizers.split(",") for i in args.inits.split(",")
+            for r in (False, True)]
+    for quantizer, init, reseed in runs:
+        config = VQVAEConfig(quantizer=quantizer, codebook_init=init, reseed_dead_codes=reseed)
+        start = time.perf_counter()
+        _, _, m = train_vqvae(train, val, config, epochs=args.epochs, batch_size=128, lr=1e-3,
+                              patience=None, seed=args.seed)
+        print(f"{quantizer:9} {init:7} {str(reseed):6} {m['ppl_vq']:7.1f} {m['codes_used']:10d} "
+              f"{m['val_recon_mse']:9.4f} {m['val_token_recon_mse']:11.4f} {m['ratio']:5.3f} "
+              f"{m['token_ratio']:11.3f} {m['reseeded_total']:8d} {time.perf_counter() - start:5.0f}s",
+              flush=True)
 
 if __name__ == "__main__":
     main()

@@ -165,6 +165,13 @@ def test_odd_whitespace_parses_the_same(tmp_path):
     assert m.skeleton.names == ["Hips", "Spine", "Head"] and m.frame_time == 0.05
 
 
+def test_values_are_writable_and_crlf_errors_count_lines(tmp_path):
+    m = read_bvh(_write(tmp_path, SMALL))
+    m.values[0, 0] = 5.0  # an ordinary, writable array (arrow memory is read-only)
+    e = _error(tmp_path, SMALL.replace("\n", "\r\n").replace("31.0", "x"))
+    assert e.line == 25 and "'x'" in str(e)
+
+
 def test_trailing_spaces_and_exponents_take_the_fast_path(tmp_path, monkeypatch):
     text = SMALL.replace("1.5 -2.5 3.5", "1.5e0 -2.5 .35E1").replace(" 6.0\n", " 6.0 \n").replace(" 6.1\n", " 6.1 \n")
     careful_calls = []

@@ -116,14 +116,19 @@ def test_every_system_has_every_metric(faked):
 
 def test_reference_row_and_exact_copy(faked):
     m = faked["metrics"]
-    for system in ("ground_truth", "proposed"):  # the proposed system here is the truth itself
-        assert _value(m, system, "hellinger_velocity") == pytest.approx(0.0, abs=1e-7)
-        assert _value(m, system, "hellinger_acceleration") == pytest.approx(0.0, abs=1e-7)
-        assert _value(m, system, "fgd") == pytest.approx(0.0, abs=1e-6)
-        assert _value(m, system, "diversity") == pytest.approx(0.0, abs=1e-7)
-        assert _value(m, system, "bleu4") == pytest.approx(1.0)
-    assert _value(m, "proposed", "jerk") == pytest.approx(_value(m, "ground_truth", "jerk"))
-    assert _value(m, "proposed", "planted_rate") == _value(m, "ground_truth", "planted_rate")
+    # The reference row: 0 / 1 by construction.
+    for metric in ("hellinger_velocity", "hellinger_acceleration", "diversity"):
+        assert _value(m, "ground_truth", metric) == 0.0, metric
+    assert _value(m, "ground_truth", "fgd") == pytest.approx(0.0, abs=1e-9)
+    assert _value(m, "ground_truth", "bleu4") == 1.0
+    # The proposed system here is the truth itself, stored as float32 in poses.parquet: the rounding moves a
+    # few joint-frames across a bin edge (Hellinger is a square root, so ~1e-6 of mass shows as ~1e-3).
+    assert _value(m, "proposed", "hellinger_velocity") < 0.01
+    assert _value(m, "proposed", "hellinger_acceleration") < 0.01
+    assert _value(m, "proposed", "fgd") == pytest.approx(0.0, abs=1e-6)
+    assert _value(m, "proposed", "diversity") == 0.0 and _value(m, "proposed", "bleu4") == 1.0
+    assert _value(m, "proposed", "jerk") == pytest.approx(_value(m, "ground_truth", "jerk"), rel=1e-4)
+    assert _value(m, "proposed", "planted_rate") == _value(m, "ground_truth", "planted_rate") == 1.0
 
 
 def test_known_answers_of_the_made_up_baselines(faked):

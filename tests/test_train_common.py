@@ -140,6 +140,7 @@ def test_save_load_round_trip(tmp_path):
     payload = torch.load(path, weights_only=True)  # plain tensors and builtins only
     assert payload["config"] == {"n_in": 4, "n_out": 3, "scale": 2.5}
     loaded = load_model(path, Tiny, TinyConfig)
+    assert not loaded.training
     x = torch.randn(5, 4)
     assert torch.equal(loaded(x), model(x))
     assert not (tmp_path / "sub" / "tiny.pt.tmp").exists()

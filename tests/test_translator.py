@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,8 +19,7 @@ from g2v.models.translator import (GenerationContext, Translator, TranslatorConf
 from g2v.text.vocab import PAD, UNK, Vocab
 from g2v.train.common import load_model, save_model
 from g2v.train.translator import (TranslatorWindow, encode_windows, train_translator,
-                                  translate_clip, translate_windows, word_chunk_ids,
-                                  words_in_span)
+                                  translate_clip, translate_windows, word_chunk_ids)
 
 FILLER = [f"w{i}" for i in range(20)]
 T = 6
@@ -103,18 +103,17 @@ def test_vocab_json_round_trip_and_bad_input():
 
 # --- helpers --------------------------------------------------------------------------------
 
-def test_word_chunk_ids_and_words_in_span_known_answers():
+def test_word_chunk_ids_known_answers():
     assert word_chunk_ids([-0.5, 0.0, 0.99, 1.0, 5.5, 7.0], 1.0, 6) == [0, 0, 0, 1, 5, 5]
-    starts, ends = [0.0, 0.9, 2.0, 3.0, 3.0], [0.5, 1.2, 2.5, 3.0, 3.5]
-    # [1, 3): the word ending at 1.2 overlaps; the zero-length word at 3.0 lies outside.
-    assert words_in_span(starts, ends, 1.0, 3.0) == [1, 2]
-    assert words_in_span(starts, ends, 3.0, 4.0) == [3, 4]
+    assert word_chunk_ids([0.49, 0.5, 1.2], 0.5, 2) == [0, 1, 1]
 
 
 def test_config_and_window_validation(corpus):
     _, _, vocab, _ = corpus
     with pytest.raises(ValueError, match="first_token"):
         tiny_config(vocab, first_token="guess")
+    with pytest.raises(ValueError, match="n_chunks >= 2"):
+        tiny_config(vocab, n_chunks=1)
     cfg = tiny_config(vocab)
     with pytest.raises(ValueError, match="window 0: 2 tokens"):
         encode_windows([TranslatorWindow(["alpha"], [0.1], [1, 2])], vocab, cfg)
@@ -302,3 +301,32 @@ def test_translate_clip_covers_the_clip_with_overlapping_windows(corpus):
     assert full[:T] == first
     second = TranslatorWindow(["w2"], [7.3 - 5.0], [first[-1]] * T)
     assert full[T - 1:] == translate_windows(model, [second], vocab)[0]
+
+
+def test_real_transcript_and_glove_vectors_plumbing():
+    """A real Google-ASR transcript and real GloVe rows through vocab, embedding and decoding."""
+    from g2v.text.transcripts import read_google_json, words_table
+    from g2v.text.vectors import load_vectors
+
+    data = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+    json_path = data / "genea2020_json" / "jeremy_howard.json"
+    glove_path = data / "glove" / "glove.6B.50d.top5000+transcripts.txt"
+    if not (json_path.exists() and glove_path.exists()):
+        pytest.skip("shared data samples not available")
+    table = words_table("jeremy_howard", read_google_json(json_path))
+    words = table["norm"].tolist()
+    vocab = Vocab.build([words])
+    vectors, found = load_vectors(f"fasttext:{glove_path}", list(vocab.words))
+    assert found[2:].mean() > 0.9  # the normalised words of a talk are nearly all in GloVe
+    cfg = TranslatorConfig(vocab_size=len(vocab), embed_dim=vectors.shape[1], hidden=16,
+                           n_tokens=K, token_embed=8, word_chunk_index=True)
+    torch.manual_seed(0)
+    model = Translator(cfg).eval()
+    model.load_word_vectors(vectors)
+    the = vocab.id("the")
+    assert the != UNK
+    assert np.allclose(model.encoder.embedding.weight[the].detach().numpy(), vectors[the])
+    n_chunks = int(np.ceil(table["end"].max() / cfg.chunk_seconds))
+    tokens = translate_clip(model, vocab, words, table["start"].tolist(), table["end"].tolist(),
+                            n_chunks, first_token=0)
+    assert len(tokens) == n_chunks and all(0 <= t < K for t in tokens)

@@ -235,6 +235,19 @@ def test_reseed_moves_only_dead_codes():
     assert torch.allclose(model.quantizer.logvar[dead], live_mean.expand(2))
 
 
+def test_init_codebook_puts_codes_on_samples_and_sets_the_spread():
+    model = VQVAE(tiny_config("soft")).eval()
+    samples = torch.randn(16, 64) * 0.2
+    model.init_codebook(samples, generator=torch.Generator().manual_seed(0))
+    codes = model.quantizer.codebook.detach()
+    assert torch.allclose(codes, samples, atol=0.02)  # reseed noise is 1% of the sample std
+    d2 = ((codes[:, None] - codes[None]) ** 2).mean(-1) + torch.diag(torch.full((16,), float("inf")))
+    expected = d2.min(-1).values.median().log()
+    assert torch.allclose(model.quantizer.logvar.detach(), expected.expand(16), atol=1e-5)
+    with pytest.raises(ValueError):
+        tiny_config("soft", codebook_init="kmeans")
+
+
 # --- training ---------------------------------------------------------------------------------
 
 def test_training_reconstructs_and_clusters(trained, data):

@@ -7,10 +7,10 @@ would interleave their random streams and their results would depend on timing. 
 GIL. Two workers that need the same stage meet at the store's per-key file lock: one computes, the other
 waits and then finds the artifact finished.
 
-The job (stdin, JSON): {"params": the point's full params, "store": dir, "until": stage or null,
-"keys": stage -> the key the parent planned}. Keys are checked before anything runs: a mismatch means the
-code or the raw files changed after the experiment was planned. Each stage's outcome is one stdout line
-"G2V-STAGE {json}"; a failure is one stderr line "G2V-ERROR message" and exit status 1.
+The job (stdin, JSON): {"params": the point's full params, "store": dir, "until": stage or null}. The child
+plans the point itself, just before running it, so the keys it runs under are those of the code as it is then
+(an experiment can last hours). Each stage's outcome is one stdout line "G2V-STAGE {json}" (stage, key,
+status, seconds); a failure is one stderr line "G2V-ERROR message" and exit status 1.
 """
 from __future__ import annotations
 
@@ -27,12 +27,6 @@ def run_job(job: dict) -> None:
     from g2v.engine.store import Store
 
     plan = build_plan(job["params"], Store(job["store"]), until=job.get("until"))
-    planned = job["keys"]
-    if {n: sp.key for n, sp in plan.stages.items()} != planned:
-        changed = sorted(n for n in set(planned) | set(plan.stages)
-                         if planned.get(n) != (plan.stages[n].key if n in plan.stages else None))
-        raise RuntimeError("stage keys changed since the experiment was planned (code or raw files edited?): "
-                           + ", ".join(changed))
     for name in plan.order:
         r = execute(plan, name)
         plan.store.set_latest(name, r.key)

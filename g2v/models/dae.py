@@ -39,11 +39,13 @@ class DAEConfig:
 
     def __post_init__(self) -> None:
         if self.activation not in ACTIVATIONS:
-            raise ValueError(f"DAEConfig.activation must be one of {ACTIVATIONS}, got {self.activation!r}")
+            raise ValueError(f"DAEConfig.activation must be one of {ACTIVATIONS}, "
+                             f"got {self.activation!r}")
         if self.noise not in NOISES:
             raise ValueError(f"DAEConfig.noise must be one of {NOISES}, got {self.noise!r}")
         if self.input_dim < 1 or self.latent_dim < 1:
-            raise ValueError(f"DAEConfig dims must be positive, got {self.input_dim}, {self.latent_dim}")
+            raise ValueError(f"DAEConfig dims must be positive, got input_dim {self.input_dim}, "
+                             f"latent_dim {self.latent_dim}")
         for name in ("input_dropout", "dropout"):
             p = getattr(self, name)
             if not 0.0 <= p < 1.0:
@@ -67,7 +69,8 @@ class DAE(nn.Module):
         """Set the per-dimension std that scales the gaussian corruption."""
         std = torch.as_tensor(std, dtype=self.data_std.dtype, device=self.data_std.device)
         if std.shape != self.data_std.shape:
-            raise ValueError(f"data std must have shape {tuple(self.data_std.shape)}, got {tuple(std.shape)}")
+            raise ValueError(f"data std must have shape {tuple(self.data_std.shape)}, "
+                             f"got {tuple(std.shape)}")
         self.data_std.copy_(std)
 
     def corrupt(self, x: torch.Tensor) -> torch.Tensor:

@@ -78,6 +78,9 @@ class TranslatorConfig:
             raise ValueError(f"TranslatorConfig.vocab_size must cover PAD and UNK, got {self.vocab_size}")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"TranslatorConfig.dropout must be in [0, 1), got {self.dropout}")
+        if self.first_token == "given" and self.n_chunks < 2:
+            raise ValueError('TranslatorConfig: first_token="given" needs n_chunks >= 2 (token 0 is '
+                             'an input, so a window must have a token left to predict)')
         if self.chunk_seconds <= 0:
             raise ValueError(f"TranslatorConfig.chunk_seconds must be > 0, got {self.chunk_seconds}")
 

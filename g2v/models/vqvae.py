@@ -32,6 +32,13 @@ Choices the paper leaves open, and the released code's alternatives as options:
   every step is a projection of the latent plus a learned per-step embedding. It is
   bidirectional by default, as the paper says, which is sound here because decoding is not
   autoregressive: every step sees the whole latent.
+- Codebook start (codebook_init): "uniform" is the released code's U(-1/K, 1/K), with every
+  log-variance at init_logvar. With it, all codes start at one point, so p is uniform, z_q is the
+  same for every input, and at the paper's sizes the decoder learns only the mean chunk (measured:
+  see bench/vqvae_dead_codes.py). "data" (default) puts the codes on the encoder outputs of K
+  random training chunks before the first step and, for soft VQ, sets every log-variance to the
+  log of the median per-dimension squared distance between neighbouring codes, so the mixture
+  starts neither uniform nor one-hot. The training loop does this via `init_codebook`.
 - Dead codes (reseed_dead_codes): codes unused during a training epoch are moved onto random
   encoder outputs (plus noise of reseed_noise times the per-dimension std of those outputs).
   The reseeding itself is done by the training loop via `reseed_codes`.
@@ -46,6 +53,7 @@ from torch.nn import functional as F
 
 QUANTIZERS = ("soft", "hard", "none")
 SOFT_SCALES = ("per_dim", "full")
+CODEBOOK_INITS = ("data", "uniform")
 
 
 @dataclass
@@ -64,16 +72,22 @@ class VQVAEConfig:
     decoder_bidirectional: bool = True
     gru_dropout: float = 0.0         # between stacked GRU layers
     soft_scale: str = "per_dim"      # soft-VQ temperature: per_dim (T = latent_dim) | full (T = 1)
-    init_logvar: float = -4.0        # initial per-code log-variance (soft); see the docstring
+    codebook_init: str = "data"      # data (codes on encoder outputs) | uniform (released code)
+    init_logvar: float = -4.0        # initial per-code log-variance (soft, codebook_init uniform)
     kl_weight: float = 1e-3          # VAE ("none") only; KL summed over latent dims, mean over batch
     reseed_dead_codes: bool = True
     reseed_noise: float = 0.01
 
     def __post_init__(self) -> None:
         if self.quantizer not in QUANTIZERS:
-            raise ValueError(f"VQVAEConfig.quantizer must be one of {QUANTIZERS}, got {self.quantizer!r}")
+            raise ValueError(f"VQVAEConfig.quantizer must be one of {QUANTIZERS}, "
+                             f"got {self.quantizer!r}")
         if self.soft_scale not in SOFT_SCALES:
-            raise ValueError(f"VQVAEConfig.soft_scale must be one of {SOFT_SCALES}, got {self.soft_scale!r}")
+            raise ValueError(f"VQVAEConfig.soft_scale must be one of {SOFT_SCALES}, "
+                             f"got {self.soft_scale!r}")
+        if self.codebook_init not in CODEBOOK_INITS:
+            raise ValueError(f"VQVAEConfig.codebook_init must be one of {CODEBOOK_INITS}, "
+                             f"got {self.codebook_init!r}")
         for name in ("input_dim", "chunk_len", "hidden", "latent_dim", "codebook_size",
                      "encoder_layers", "decoder_layers"):
             if getattr(self, name) < 1:
@@ -159,7 +173,8 @@ class SoftQuantizer(nn.Module):
         logits = log_density / self.temperature
         return logits - torch.logsumexp(logits, dim=-1, keepdim=True)
 
-    def forward(self, z_e: torch.Tensor):
+    def forward(self, z_e: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        # (B, d) -> z_q (B, d), tokens (B,), probs (B, K)
         probs = self.log_probs(z_e).exp()                           # (B, K)
         z_q = probs @ self.codebook                                 # (B, d)
         return z_q, probs.argmax(-1), probs
@@ -173,7 +188,8 @@ class HardQuantizer(nn.Module):
         K, d = c.codebook_size, c.latent_dim
         self.codebook = nn.Parameter(torch.empty(K, d).uniform_(-1.0 / K, 1.0 / K))
 
-    def forward(self, z_e: torch.Tensor):
+    def forward(self, z_e: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, None]:
+        # (B, d) -> z_q (B, d), tokens (B,), no probabilities
         tokens = squared_distances(z_e, self.codebook).argmin(-1)  # (B,)
         return self.codebook[tokens], tokens, None
 
@@ -211,7 +227,8 @@ class VQVAE(nn.Module):
             raise RuntimeError("set_centroids is only for quantizer 'none'")
         centres = torch.as_tensor(centres, dtype=self.centroids.dtype, device=self.centroids.device)
         if centres.shape != self.centroids.shape:
-            raise ValueError(f"centroids must have shape {tuple(self.centroids.shape)}, got {tuple(centres.shape)}")
+            raise ValueError(f"centroids must have shape {tuple(self.centroids.shape)}, "
+                             f"got {tuple(centres.shape)}")
         self.centroids.copy_(centres)
         self.centroids_fitted.fill_(True)
 
@@ -225,7 +242,8 @@ class VQVAE(nn.Module):
         if len(idx) == 0:
             return
         if samples.shape != (len(idx), self.config.latent_dim):
-            raise ValueError(f"need {len(idx)} samples of dim {self.config.latent_dim}, got {tuple(samples.shape)}")
+            raise ValueError(f"need {len(idx)} samples of dim {self.config.latent_dim}, "
+                             f"got {tuple(samples.shape)}")
         scale = samples.std(0, keepdim=True) if len(samples) > 1 else samples.abs().mean()
         noise = torch.randn(samples.shape, generator=generator).to(samples.device)
         self.quantizer.codebook[idx] = samples + self.config.reseed_noise * scale * noise
@@ -235,13 +253,27 @@ class VQVAE(nn.Module):
             fill = self.quantizer.logvar[live].mean() if live.any() else self.config.init_logvar
             self.quantizer.logvar[idx] = fill
 
+    @torch.no_grad()
+    def init_codebook(self, samples: torch.Tensor, generator: torch.Generator | None = None) -> None:
+        """Put every code on one of samples (K, latent) (encoder outputs) plus reseed noise; for
+        soft VQ set all log-variances to log(median per-dim squared distance to the nearest code)."""
+        K = self.config.codebook_size
+        self.reseed_codes(torch.ones(K, dtype=torch.bool, device=samples.device), samples, generator)
+        if isinstance(self.quantizer, SoftQuantizer):
+            codes = self.quantizer.codebook
+            d2 = squared_distances(codes, codes) / self.config.latent_dim     # (K, K)
+            d2.fill_diagonal_(float("inf"))
+            nearest = d2.min(-1).values if K > 1 else torch.ones(1, device=codes.device)
+            self.quantizer.logvar.fill_(float(nearest.median().clamp_min(1e-8).log()))
+
     # --- the four steps ---------------------------------------------------------------------
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         # (B, n, D) -> z_e (B, latent); for the VAE, the posterior mean
         feat = self.encoder(x)                                      # (B, 2H)
         return self.to_mu(feat) if self.quantizer is None else self.to_latent(feat)
 
-    def quantize(self, z_e: torch.Tensor):
+    def quantize(self, z_e: torch.Tensor
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor]:
         """z_e (B, latent) -> (z_q, tokens (B,), probs (B, K) or None, vq_loss scalar).
 
         z_q is returned in straight-through form, z_e + sg[z_q - z_e]: its value is the quantised
@@ -252,7 +284,8 @@ class VQVAE(nn.Module):
         if self.quantizer is None:
             zero = z_e.new_zeros(())
             if not bool(self.centroids_fitted):
-                return z_e, torch.full((z_e.shape[0],), -1, dtype=torch.long, device=z_e.device), None, zero
+                unknown = torch.full((z_e.shape[0],), -1, dtype=torch.long, device=z_e.device)
+                return z_e, unknown, None, zero
             return z_e, squared_distances(z_e, self.centroids).argmin(-1), None, zero
         z_q, tokens, probs = self.quantizer(z_e)
         codebook_term, commit_term = vq_losses(z_e, z_q, self.config.beta)
@@ -266,7 +299,7 @@ class VQVAE(nn.Module):
         # (B,) int64 -> (B, n, D), decoding each token's code vector (or KMeans centre)
         return self.decoder(self.codebook[tokens])
 
-    def forward(self, x: torch.Tensor):
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
         """x (B, n, D) -> (recon (B, n, D), tokens (B,), losses dict with "total")."""
         if self.quantizer is None:
             return self._forward_vae(x)
@@ -279,7 +312,8 @@ class VQVAE(nn.Module):
                   "total": recon_loss + codebook_term + commit_term}
         return recon, tokens, losses
 
-    def _forward_vae(self, x: torch.Tensor):
+    def _forward_vae(self, x: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
         feat = self.encoder(x)                                      # (B, 2H)
         mu, logvar = self.to_mu(feat), self.to_logvar(feat)         # (B, latent) each
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar) if self.training else mu

@@ -19,7 +19,6 @@ import tempfile
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -47,17 +46,12 @@ class Skeleton:
     """Joints in file order (depth-first, parents before children), which is also the channel order."""
     joints: list[Joint]
 
-    @cached_property
+    # Nothing is cached: joints may be edited in place (mirroring, retargeting) and 100-odd joints are cheap.
+
+    @property
     def names(self) -> list[str]:
         return [j.name for j in self.joints]
 
-    @cached_property
-    def _name_index(self) -> dict[str, int]:
-        return {name: i for i, name in enumerate(self.names)}
-
-    @cached_property
-    def _channel_starts(self) -> np.ndarray:
-        return np.concatenate([[0], np.cumsum([len(j.channels) for j in self.joints])]).astype(int)
 
     @property
     def parents(self) -> np.ndarray:
@@ -65,23 +59,24 @@ class Skeleton:
 
     @property
     def n_channels(self) -> int:
-        return int(self._channel_starts[-1])
+        return sum(len(j.channels) for j in self.joints)
 
     def index(self, name: str | int) -> int:
         if isinstance(name, (int, np.integer)):
             if not 0 <= name < len(self.joints):
                 raise IndexError(f"joint index {name} out of range for {len(self.joints)} joints")
             return int(name)
-        try:
-            return self._name_index[name]
-        except KeyError:
-            near = difflib.get_close_matches(name, self.names, n=3, cutoff=0.5)
-            hint = f"; nearest: {', '.join(near)}" if near else ""
-            raise KeyError(f"no joint named {name!r} in the skeleton ({len(self.joints)} joints){hint}") from None
+        for i, j in enumerate(self.joints):
+            if j.name == name:
+                return i
+        near = difflib.get_close_matches(name, self.names, n=3, cutoff=0.5)
+        hint = f"; nearest: {', '.join(near)}" if near else ""
+        raise KeyError(f"no joint named {name!r} in the skeleton ({len(self.joints)} joints){hint}")
 
     def channel_slice(self, j: int | str) -> slice:
         i = self.index(j)
-        return slice(int(self._channel_starts[i]), int(self._channel_starts[i + 1]))
+        start = sum(len(k.channels) for k in self.joints[:i])
+        return slice(start, start + len(self.joints[i].channels))
 
     def rotation_order(self, j: int | str) -> str:
         """Axis letters of the joint's rotation channels in file order, e.g. "ZXY"; "" if it has none."""
@@ -478,6 +473,10 @@ def _parse_values_fast(data: bytes, start: int, n_frames: int, n_channels: int) 
     out = np.empty((n_frames, n_channels), dtype=np.float64)
     row = 0
     bounds = _piece_bounds(data, start)
+    if len(bounds) == 1:
+        block = _parse_piece(data, *bounds[0], n_channels)
+        ok = block is not None and block.shape[0] == n_frames
+        return np.array(block, dtype=np.float64) if ok else None  # arrow memory is read-only: copy
     with ThreadPoolExecutor(max_workers=_WORKERS) as pool:
         pending: deque = deque()
         for k in range(len(bounds)):
@@ -522,16 +521,21 @@ def _read_piece(buf: memoryview, n_channels: int, pad: bool):
 
 def _parse_values_careful(data: bytes, start: int, first_line: int, n_frames: int, n_channels: int,
                           path: str) -> np.ndarray:
-    """Line by line: returns the values if the block is valid after all, else raises the first problem."""
+    """Line by line: returns the values if the block is valid after all, else raises the first problem.
+
+    Lines are taken one at a time from the bytes, so memory stays at the values array however bad the file.
+    """
     out = np.empty((n_frames, n_channels), dtype=np.float64)
-    text = data[start:].decode("utf-8", errors="replace")
-    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     row = 0
-    lineno = first_line
-    for lineno, line in enumerate(lines, start=first_line):
-        toks = line.split()
-        if not toks:
-            continue
+    lineno = first_line - 1
+    pos = start
+    while pos < len(data):
+        nl = data.find(b"\n", pos)
+        nl = len(data) if nl < 0 else nl
+        toks = data[pos:nl].split()  # CR of CRLF is whitespace to split()
+        pos = nl + 1
+        lineno += 1
+        if toks:
         if row >= n_frames:
             raise InputError(path, f"more motion rows than 'Frames: {n_frames}' declares", line=lineno,
                              frame=row)
@@ -542,16 +546,18 @@ def _parse_values_careful(data: bytes, start: int, first_line: int, n_frames: in
             try:
                 v = float(tok)
             except ValueError:
-                raise InputError(path, f"value {k + 1} of {n_channels} is {tok!r}, expected a number",
+                text = tok.decode("utf-8", errors="replace")
+                raise InputError(path, f"value {k + 1} of {n_channels} is {text!r}, expected a number",
                                  line=lineno, frame=row) from None
             if not math.isfinite(v):
-                raise InputError(path, f"value {k + 1} of {n_channels} is {tok!r}, expected a finite number",
-                                 line=lineno, frame=row)
+                text = tok.decode("utf-8", errors="replace")
+                raise InputError(path, f"value {k + 1} of {n_channels} is {text!r}, expected a finite "
+                                 f"number", line=lineno, frame=row)
             out[row, k] = v
         row += 1
     if row < n_frames:
         raise InputError(path, f"motion is truncated: 'Frames: {n_frames}' but only {row} rows found",
-                         line=lineno)
+                         line=max(lineno, first_line))
     return out
 
 
@@ -628,16 +634,14 @@ def values_from_rotations(skeleton: Skeleton, rotations: dict[str, np.ndarray], 
     show no flips. `root_positions` (F, 3), if given, fill the root's position channels.
     """
     base = np.asarray(base, dtype=np.float64)
-    n_frames = None
-    for name, R in rotations.items():
-        n_frames = np.shape(R)[0]
-        break
-    if n_frames is None and root_positions is not None:
+    if rotations:
+        n_frames = np.shape(next(iter(rotations.values())))[0]
+    elif root_positions is not None:
         n_frames = np.shape(root_positions)[0]
-    if n_frames is None:
-        if base.ndim != 2:
-            raise ValueError("cannot tell the frame count: give rotations, root_positions or a (F, C) base")
+    elif base.ndim == 2:
         n_frames = base.shape[0]
+    else:
+        raise ValueError("cannot tell the frame count: give rotations, root_positions or a (F, C) base")
     C = skeleton.n_channels
     if base.shape not in ((C,), (n_frames, C)):
         raise ValueError(f"base must be ({C},) or ({n_frames}, {C}), got {base.shape}")

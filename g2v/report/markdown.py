@@ -45,14 +45,14 @@ def _value(metrics: pd.DataFrame, system: str, metric: str) -> float:
 
 def _notes(metrics: pd.DataFrame, info: ReportInfo) -> list[str]:
     codec = "DAE encoder" if info.dae else "features as they are (DAE disabled)"
-    w = format_number(info.bin_width)
+    w = f"{info.bin_width:g}"
     lines = [
         f"- Jerk and acceleration: mean ± std over the {len(info.clips)} test clips of the per-clip average "
         f"magnitude (third and second differences of the joint positions × fps^n, mean over frames, then "
         f"joints), at {info.fps:g} fps.",
         f"- Hellinger vel. / acc.: distance between the system's and the ground truth's histograms of per-joint "
-        f"speed (bins of {w} cm/s up to {format_number(info.max_values['velocity'])}) and acceleration (bins of "
-        f"{w} cm/s² up to {format_number(info.max_values['acceleration'])}); values beyond the last edge are "
+        f"speed (bins of {w} cm/s up to {info.max_values['velocity']:g}) and acceleration (bins of "
+        f"{w} cm/s² up to {info.max_values['acceleration']:g}); values beyond the last edge are "
         "dropped, as in the GENEA evaluation.",
         f"- FGD: Fréchet distance between Gaussians of the FGD extractor's features of {info.fgd_window}-frame "
         f"windows every {info.fgd_stride} frames ({info.fgd_windows} windows per system).",
@@ -66,12 +66,12 @@ def _notes(metrics: pd.DataFrame, info: ReportInfo) -> list[str]:
                      "gesture the corpus planted there (g2v/demo/relation.py; the ground truth is the ceiling).")
     lines.append(f"- {system_label(GROUND_TRUTH)} is the reference row: its Hellinger distances, FGD and "
                  "diversity are 0 and its BLEU-4 is 1 by construction.")
-    beyond = [(s, _value(metrics, s, "acceleration_beyond_bins")) for s in dict.fromkeys(metrics["system"])]
-    truth_beyond = dict(beyond).get(GROUND_TRUTH, math.nan)
-    if truth_beyond > 0.05:
-        lines.append(f"- {100 * truth_beyond:.0f} % of the ground truth's joint-frame accelerations lie beyond "
-                     f"{format_number(info.max_values['acceleration'])} cm/s² and are not in the histogram; "
-                     "raise `evaluate.hist_max_acceleration` to include them.")
+    for kind, unit in (("velocity", "cm/s"), ("acceleration", "cm/s²")):
+        share = _value(metrics, GROUND_TRUTH, f"{kind}_beyond_bins")
+        if share > 0.05:
+            lines.append(f"- {100 * share:.0f} % of the ground truth's per-joint {kind} values lie beyond "
+                         f"{info.max_values[kind]:g} {unit} and are not in its histogram; raise "
+                         f"`evaluate.hist_max_{kind}` to include them.")
     lines.append(f"- {PAPER_TABLE1}")
     return lines
 

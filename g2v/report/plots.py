@@ -46,9 +46,9 @@ def plot_histograms(counts: Mapping[str, np.ndarray], edges: np.ndarray, path: P
     for system, c in counts.items():
         if np.shape(c) != (len(edges) - 1,):
             raise ValueError(f"{system}: {np.shape(c)} counts for {len(edges) - 1} bins")
-    centres = 0.5 * (edges[:-1] + edges[1:])
     fig = _new_figure(7.0, 3.6)
     ax = fig.add_subplot()
+    smallest, last = 1.0, edges[1]
     for i, (system, c) in enumerate(counts.items()):
         c = np.asarray(c, dtype=np.float64)
         label = system_label(system)
@@ -56,16 +56,21 @@ def plot_histograms(counts: Mapping[str, np.ndarray], edges: np.ndarray, path: P
             ax.plot([], [], color=system_colour(system, i), label=f"{label} (no values in range)")
             continue
         share = c / c.sum()
+        smallest = min(smallest, float(share[share > 0].min()))
+        last = max(last, float(edges[np.flatnonzero(share)[-1] + 1]))
         if system == GROUND_TRUTH:
-            ax.fill_between(centres, share, step="mid", color="#bbbbbb", alpha=0.7, label=label, zorder=1)
+            ax.stairs(share, edges, fill=True, color="#c8c8c8", label=label, zorder=1)
         else:
-            ax.step(centres, share, where="mid", color=system_colour(system, i), lw=1.4, label=label, zorder=2)
-    ax.set_xlim(edges[0], edges[-1])
-    ax.set_ylim(bottom=0)
+            ax.stairs(share, edges, color=system_colour(system, i), lw=1.4, label=label, zorder=2)
+    # Log shares: a system stuck in one bin (a held pose) would otherwise flatten everyone else, and the tails
+    # are where systems differ. The x axis ends where the last system's values do.
+    ax.set_yscale("log")
+    ax.set_ylim(smallest / 2, 1.5)
+    ax.set_xlim(edges[0], min(edges[-1], last + (edges[1] - edges[0])))
     ax.set_xlabel(xlabel)
     ax.set_ylabel("share of joint-frames per bin")
     ax.set_title(title)
-    ax.grid(alpha=0.25)
+    ax.grid(alpha=0.25, which="major")
     ax.legend(frameon=False, fontsize=8)
     return _save(fig, path)
 

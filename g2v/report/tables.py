@@ -39,14 +39,21 @@ def _systems(metrics: pd.DataFrame) -> list[str]:
 
 
 def format_number(v: float | None) -> str:
-    """About three significant digits, fewer decimals for larger values; NaN or None as a dash."""
+    """Three significant digits (no more than whole numbers above 100); NaN or None as a dash.
+
+    Small values keep their significant digits (an FGD of 0.0021 is not 0.002) and go to scientific notation
+    only below 0.001; below 1e-9 a value prints as 0.
+    """
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return DASH
-    a = abs(float(v))
-    if a == 0:
-        return "0"
-    decimals = 3 if a < 1 else 2 if a < 10 else 1 if a < 100 else 0
-    return f"{float(v):.{decimals}f}"
+    v = float(v)
+    a = abs(v)
+    if a < 1e-9:
+        return "0"  # rounding residue of a quantity that is 0 by construction (the reference row's FGD)
+    if a < 1:
+        return f"{v:.3g}" if a >= 1e-3 else f"{v:.1e}"
+    decimals = 2 if a < 10 else 1 if a < 100 else 0
+    return f"{v:.{decimals}f}"
 
 
 def format_cell(value: float | None, std: float | None) -> str:

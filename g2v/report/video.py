@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
 from g2v.motion.bvh import Skeleton
 from g2v.motion.skeleton import JointMap
@@ -66,13 +67,17 @@ def caption_at(words: Sequence[Word], t: float, max_words: int = 10,
     return current, " ".join(recent[-max_words:])
 
 
-def _limits(panels: Mapping[str, np.ndarray], pad: float = 0.12) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Shared x and y limits (origin included), padded, with the same span on both axes for equal aspect."""
-    xy = np.concatenate([np.asarray(P)[:, :, :2].reshape(-1, 2) for P in panels.values()] + [np.zeros((1, 2))])
+def _limits(panels: Mapping[str, np.ndarray], n_frames: int, aspect: float,
+            pad: float = 0.06) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Shared x and y limits of the first n_frames (origin included), padded, shaped to the panels' width /
+    height `aspect` so that one cm is as long across as up."""
+    xy = np.concatenate([np.asarray(P)[:n_frames, :, :2].reshape(-1, 2) for P in panels.values()]
+                        + [np.zeros((1, 2))])
     lo, hi = xy.min(axis=0), xy.max(axis=0)
-    centre, span = (lo + hi) / 2, float((hi - lo).max()) * (1 + 2 * pad)
-    span = span if span > 0 else 1.0
-    return ((centre[0] - span / 2, centre[0] + span / 2), (centre[1] - span / 2, centre[1] + span / 2))
+    centre, (w, h) = (lo + hi) / 2, (hi - lo) * (1 + 2 * pad)
+    h = max(h, w / aspect, 1e-6)
+    w = h * aspect
+    return ((centre[0] - w / 2, centre[0] + w / 2), (centre[1] - h / 2, centre[1] + h / 2))
 
 
 class StickFigureVideo:
@@ -117,31 +122,52 @@ class StickFigureVideo:
         w, h = self.size
         self.fig = Figure(figsize=(w / DPI, h / DPI), dpi=DPI, facecolor="white")
         self.canvas = FigureCanvasAgg(self.fig)
-        xlim, ylim = _limits(self.panels)
         k = len(self.panels)
-        # Bottom 22 % of the frame is for the words; panels share the rest.
+        # Panels side by side over the top 80 % of the frame (titles included); the words below them.
+        box_w, box_h, bottom = 1 / k - 0.02, 0.70, 0.19
+        xlim, ylim = _limits(self.panels, self.n_frames, aspect=(box_w * w) / (box_h * h))
+        self._head_radius = 0.045 * (ylim[1] - ylim[0])
         self._artists = []
         for i, (system, P) in enumerate(self.panels.items()):
-            ax = self.fig.add_axes((i / k + 0.01, 0.22, 1 / k - 0.02, 0.68))
+            ax = self.fig.add_axes((i / k + 0.01, bottom, box_w, box_h))
             ax.set_xlim(*xlim)
             ax.set_ylim(*ylim)
-            ax.set_aspect("equal")
+            ax.set_aspect("equal", adjustable="box")
             ax.set_axis_off()
-            ax.axhline(0.0, color="#dddddd", lw=1.0, zorder=0)
             colour = system_colour(system, i)
-            ax.set_title(system_label(system), fontsize=12, color=colour)
-            lines = LineCollection([], colors=colour, linewidths=3.2, capstyle="round", zorder=2)
+            ax.set_title(system_label(system), fontsize=13, color=colour, pad=4)
+            ax.scatter([0.0], [0.0], s=60, marker="s", color="#bbbbbb", zorder=1)  # the root
+            lines = LineCollection([], colors=colour, linewidths=3.5, capstyle="round", zorder=2)
             ax.add_collection(lines)
-            joints = ax.scatter([], [], s=14, color="#222222", zorder=3)
-            head = ax.scatter([], [], s=260, facecolor="white", edgecolor=colour, linewidths=2.5, zorder=4)
-            hands = ax.scatter([], [], s=45, color=colour, zorder=4)
+            joints = ax.scatter([], [], s=9, color="#222222", zorder=3)
+            hands = ax.scatter([], [], s=50, color=colour, zorder=4)
+            head = Circle((0.0, 0.0), self._head_radius, facecolor="white", edgecolor=colour, linewidth=2.8,
+                          zorder=4, visible=self._head is not None)
+            ax.add_patch(head)
             self._artists.append((P, lines, joints, head, hands))
         if title:
-            self.fig.text(0.5, 0.965, title, ha="center", va="top", fontsize=11, color="#444444")
-        self._word = self.fig.text(0.5, 0.135, "", ha="center", va="center", fontsize=20, weight="bold",
+            self.fig.text(0.5, 0.985, title, ha="center", va="top", fontsize=10, color="#777777")
+        self._word = self.fig.text(0.5, 0.125, "", ha="center", va="center", fontsize=20, weight="bold",
                                    color="#111111")
-        self._line = self.fig.text(0.5, 0.05, "", ha="center", va="center", fontsize=11, color="#666666")
+        self._line = self.fig.text(0.5, 0.045, "", ha="center", va="center", fontsize=11, color="#666666")
         self._time = self.fig.text(0.99, 0.01, "", ha="right", va="bottom", fontsize=8, color="#999999")
+        # Blitting: the static parts (titles, root markers) are drawn once and kept as a background; each frame
+        # restores it and draws only what moves, several times faster than redrawing the whole figure.
+        self._moving = [a for _, *arts in self._artists for a in arts] + [self._word, self._line, self._time]
+        for a in self._moving:
+            a.set_animated(True)
+        self.canvas.draw()
+        self._background = self.canvas.copy_from_bbox(self.fig.bbox)
+
+    def _head_centre(self, xy: np.ndarray) -> np.ndarray:
+        """The head circle sits on top of the Head joint (the base of the skull), along the neck's direction."""
+        head = xy[self._head]
+        parent = next((a for a, b in self.bones if b == self._head), ROOT)
+        below = np.zeros(2) if parent == ROOT else xy[parent]
+        d = head - below
+        norm = float(np.linalg.norm(d))
+        up = d / norm if norm > 1e-9 else np.array([0.0, 1.0])
+        return head + up * self._head_radius
 
     def _segments(self, P: np.ndarray) -> np.ndarray:
         xy = P[:, :2]
@@ -156,14 +182,17 @@ class StickFigureVideo:
             xy = P[i, :, :2]
             lines.set_segments(self._segments(P[i]))
             joints.set_offsets(xy)
-            head.set_offsets(xy[[self._head]] if self._head is not None else np.zeros((0, 2)))
+            if self._head is not None:
+                head.set_center(tuple(self._head_centre(xy)))
             hands.set_offsets(xy[self._hands] if self._hands else np.zeros((0, 2)))
         t = i / self.fps
         current, recent = caption_at(self.words, t)
         self._word.set_text(current)
         self._line.set_text(recent)
         self._time.set_text(f"t = {t:5.2f} s")
-        self.canvas.draw()
+        self.canvas.restore_region(self._background)
+        for a in self._moving:
+            self.fig.draw_artist(a)
         rgba = np.asarray(self.canvas.buffer_rgba())
         return np.ascontiguousarray(rgba[..., :3])
 

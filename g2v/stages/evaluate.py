@@ -24,12 +24,14 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.linalg import LinAlgWarning
 
 from g2v.demo.relation import planted_rate
 from g2v.metrics.fgd import fgd
@@ -144,7 +146,11 @@ def system_metrics(data: SystemData, truth: SystemData, *, fps: float, bin_width
     for kind in KINDS:
         out[f"hellinger_{kind}"] = (_hellinger_or_nan(counts[kind], truth_counts[kind]), nan)
         out[f"{kind}_beyond_bins"] = (beyond[kind], nan)
-    out["fgd"] = (fgd(truth_features, fgd_features), nan)
+    with warnings.catch_warnings():
+        # A system that holds still has a singular feature covariance; sqrtm warns, and frechet_distance checks
+        # the root itself (finite, real), so the warning says nothing the result does not.
+        warnings.simplefilter("ignore", LinAlgWarning)
+        out["fgd"] = (fgd(truth_features, fgd_features), nan)
     all_tokens = np.concatenate([data.tokens[c] for c in clips])
     truth_tokens = np.concatenate([truth.tokens[c] for c in clips])
     p, q = token_histogram(all_tokens, codebook_size), token_histogram(truth_tokens, codebook_size)

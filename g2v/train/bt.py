@@ -1,7 +1,8 @@
 """Training and generation for the text baseline BT (g2v.models.bt, Yoon et al. 2019).
 
 Samples (`BTSample`): windows of config.n_frames (30) standardised poses taken every
-config.stride (20) frames from a clip, with the words overlapping the window; the first
+config.stride (20) frames from a clip, with the words overlapping the window (a word's
+[start, end) overlaps the window's span, g2v.text.timing); the first
 config.n_seed (10) frames serve as the seed.
 
 Loss over the predicted frames 1..n_frames-1 (frame 0 is a copy of the seed), weights from the
@@ -33,10 +34,10 @@ import torch
 from torch.nn import functional as F
 
 from g2v.models.bt import BT, BTConfig
+from g2v.text.timing import ClipWords
 from g2v.text.vocab import PAD, Vocab
 from g2v.train import common
 from g2v.train.common import EarlyStopping, iterate_minibatches, resolve_device, seed_everything
-from g2v.train.translator import words_in_span
 
 CURVE_COLUMNS = ["epoch", "train_loss", "val_loss", "val_l1"]
 
@@ -58,16 +59,21 @@ def bt_samples(poses: np.ndarray, words: Sequence[str], starts: Sequence[float],
     poses = np.asarray(poses, dtype=np.float32)
     if poses.ndim != 2 or poses.shape[1] != config.pose_dim:
         raise ValueError(f"poses: expected shape (N, {config.pose_dim}), got {poses.shape}")
-    if not len(words) == len(starts) == len(ends):
-        raise ValueError(f"{len(words)} words, {len(starts)} starts and {len(ends)} ends")
     if fps <= 0:
         raise ValueError(f"fps must be > 0, got {fps}")
+    clip = _clip_words(words, starts, ends)
     out = []
     for f0 in range(0, poses.shape[0] - config.n_frames + 1, config.stride):
-        idx = words_in_span(starts, ends, f0 / fps, (f0 + config.n_frames) / fps)
-        if len(idx) >= min_words:
-            out.append(BTSample([words[i] for i in idx], poses[f0:f0 + config.n_frames].copy()))
+        ws, _, _ = clip.overlapping(f0 / fps, (f0 + config.n_frames) / fps)
+        if len(ws) >= min_words:
+            out.append(BTSample(ws, poses[f0:f0 + config.n_frames].copy()))
     return out
+
+
+def _clip_words(words: Sequence[str], starts: Sequence[float], ends: Sequence[float]) -> ClipWords:
+    if not len(words) == len(starts) == len(ends):
+        raise ValueError(f"{len(words)} words, {len(starts)} starts and {len(ends)} ends")
+    return ClipWords(list(words), np.asarray(starts, dtype=float), np.asarray(ends, dtype=float))
 
 
 def bt_loss(pred: torch.Tensor, target: torch.Tensor,
@@ -216,8 +222,7 @@ def generate_bt(model: BT, vocab: Vocab, words: Sequence[str], starts: Sequence[
     standardised data). See the module docstring for windows and cross-fading.
     """
     c = model.config
-    if not len(words) == len(starts) == len(ends):
-        raise ValueError(f"{len(words)} words, {len(starts)} starts and {len(ends)} ends")
+    clip = _clip_words(words, starts, ends)
     seed_pose = np.asarray(seed_pose, dtype=np.float32)
     if seed_pose.shape != (c.pose_dim,):
         raise ValueError(f"seed_pose must have shape ({c.pose_dim},), got {seed_pose.shape}")
@@ -236,8 +241,8 @@ def generate_bt(model: BT, vocab: Vocab, words: Sequence[str], starts: Sequence[
     try:
         for k in range(n_windows):
             f0 = k * stride
-            idx = words_in_span(starts, ends, f0 / fps, (f0 + N) / fps)
-            w, lengths = _encode_words([[words[i] for i in idx]], vocab)
+            ws, _, _ = clip.overlapping(f0 / fps, (f0 + N) / fps)
+            w, lengths = _encode_words([ws], vocab)
             seed = out[f0:f0 + S][None]  # (1, S, P)
             pred = model(w.to(device), lengths.to(device), seed)[0]  # (N, P)
             out[f0:f0 + S] = (1 - fade) * out[f0:f0 + S] + fade * pred[:S]

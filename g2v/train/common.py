@@ -126,7 +126,8 @@ def save_model(path: str | Path, model: nn.Module, config: Any) -> None:
 
 def load_model(path: str | Path, cls: type[M], config_cls: type,
                map_location: str | torch.device = "cpu") -> M:
-    """Rebuild cls(config_cls(**saved_config)) and load the saved weights (weights_only)."""
+    """Rebuild cls(config_cls(**saved_config)), load the saved weights (weights_only) and return
+    the model in eval mode (call .train() to fine-tune it)."""
     path = Path(path)
     payload = torch.load(path, map_location=map_location, weights_only=True)
     if not isinstance(payload, dict) or "config" not in payload or "state_dict" not in payload:
@@ -139,5 +140,5 @@ def load_model(path: str | Path, cls: type[M], config_cls: type,
     config = config_cls(**saved)
     model = cls(config)
     model.load_state_dict(payload["state_dict"])
-    return model
+    return model.eval()
 

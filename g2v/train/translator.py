@@ -23,6 +23,7 @@ import torch
 
 from g2v.metrics.tokens import mean_bleu4
 from g2v.models.translator import GenerationContext, Translator, TranslatorConfig
+from g2v.text.timing import ClipWords
 from g2v.text.vocab import PAD, Vocab
 from g2v.train import common
 from g2v.train.common import EarlyStopping, iterate_minibatches, resolve_device, seed_everything
@@ -244,20 +245,12 @@ def translate_windows(model: Translator, windows: Sequence[Any], vocab: Vocab, *
     return out
 
 
-def words_in_span(starts: Sequence[float], ends: Sequence[float], span_start: float,
-                  span_end: float) -> list[int]:
-    """Indices of the words overlapping [span_start, span_end) (a zero-length word counts when
-    it lies inside the span)."""
-    return [i for i, (s, e) in enumerate(zip(starts, ends))
-            if s < span_end and (e > span_start or s >= span_start)]
-
-
 def translate_clip(model: Translator, vocab: Vocab, words: Sequence[str], starts: Sequence[float],
                    ends: Sequence[float], n_chunks: int, *, first_token: int | None = None,
                    strategy: str = "greedy", temperature: float = 1.0, top_k: int = 0,
                    seed: int = 0) -> list[int]:
     """Tokens for a whole clip of n_chunks chunks from its timed words (seconds from the clip
-    start), covered by windows of T = config.n_chunks chunks with stride T - 1: each window's
+    start; a word belongs to a window when it overlaps it, g2v.text.timing), covered by windows of T = config.n_chunks chunks with stride T - 1: each window's
     token 0 is the previous window's last token (GenerationContext). The first window's token 0
     is first_token in "given" mode (required there) and predicted in "predict" mode.
     """
@@ -271,16 +264,17 @@ def translate_clip(model: Translator, vocab: Vocab, words: Sequence[str], starts
         raise ValueError('first_token="given": pass the first token of the clip')
     if T < 2:
         raise ValueError("covering a clip needs windows of at least 2 tokens")
+    clip = ClipWords(list(words), np.asarray(starts, dtype=float), np.asarray(ends, dtype=float))
     device = next(model.parameters()).device
     generator = torch.Generator(device=device).manual_seed(seed)
-    context = None
+    context: GenerationContext | None = None
     first = None if first_token is None else torch.tensor([first_token], dtype=torch.int64)
     out: list[int] = []
     chunk0 = 0
     while True:
         t0 = chunk0 * config.chunk_seconds
-        idx = words_in_span(starts, ends, t0, t0 + T * config.chunk_seconds)
-        window = TranslatorWindow([words[i] for i in idx], [starts[i] - t0 for i in idx], [])
+        ws, ss, _ = clip.overlapping(t0, t0 + T * config.chunk_seconds)
+        window = TranslatorWindow(ws, [s - t0 for s in ss], [])
         b = encode_windows([window], vocab, config, with_tokens=False).batch(torch.tensor([0]), device)
         tokens, context = model.generate(b.words, b.lengths, T,
                                          first_token=None if first is None else first.to(device),

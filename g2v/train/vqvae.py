@@ -1,8 +1,9 @@
 """Training loop for the sequence-level VQ-VAE (g2v.models.vqvae), chunking and tokenisation.
 
 - make_chunks cuts a (frames, D) latent sequence into overlapping n-frame chunks.
-- train_vqvae trains with Adam and early stopping on validation reconstruction, re-seeds dead
-  codes after each epoch when the config asks for it, and for quantizer "none" fits KMeans on the
+- train_vqvae trains with Adam and early stopping on validation reconstruction, starts the
+  codebook on encoder outputs (codebook_init "data"), re-seeds dead codes after each epoch when
+  the config asks for it, and for quantizer "none" fits KMeans on the
   training posterior means afterwards so the VAE has tokens.
 - tokenize maps chunks to token ids with a trained model.
 
@@ -164,6 +165,11 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
     stopper = EarlyStopping(patience)
     x_train = torch.from_numpy(train).to(dev)
     x_val = torch.from_numpy(val).to(dev)
+
+    if vq and config.codebook_init == "data":
+        picks = (torch.randperm(len(x_train), generator=generator)[:K] if len(x_train) >= K
+                 else torch.randint(len(x_train), (K,), generator=generator))
+        model.init_codebook(encode_all(model, x_train[picks.to(dev)], batch_size), generator)
 
     rows = []
     reseeded_total = 0
