@@ -95,20 +95,25 @@ generate:
   speaking_rate: 2.5         # words per second for `g2v generate --text` without timings
   seed: 0
 
-baseline_bt:
-  window: 30
-  seed_frames: 10
-  stride: 20
+baseline_bt:                 # Yoon et al. 2019's text baseline ("BT" in the paper's Table I)
+  embedding: glove-50d       # glove-50d | fasttext:PATH (.bin or .vec/.txt) | learned, as translator.embedding
+  finetune_embeddings: true
+  window: 30                 # frames per training / generation window
+  seed_frames: 10            # leading frames of each window given as seed poses
+  stride: 20                 # frames between windows; must be window - seed_frames (the seeds are the overlap)
   hidden: 200
+  encoder_layers: 2          # bidirectional GRU over the words
+  decoder_layers: 2          # GRU over the poses
   dropout: 0.1
   lr: 0.0005
   epochs: 30
   batch_size: 64
-  patience: 6
-  l1_weight: 5.0
+  patience: 6                # early stopping on the validation loss
+  l1_weight: 5.0             # loss = l1_weight L1 + continuity_weight continuity - variance_weight variance
   continuity_weight: 0.1
   variance_weight: 0.5
-  savgol_window: 15
+  continuity: velocity       # velocity (L1 of frame differences against the target's) | smoothness (released code)
+  savgol_window: 15          # Savitzky-Golay on the generated matrices, as the released baseline (0 = off)
   savgol_order: 2
   seed: 0
 

@@ -88,15 +88,20 @@ def test_editing_a_helper_changes_exactly_the_keys_of_stages_that_import_it(tmp_
     copy = tmp_path / "project"
     shutil.copytree(codehash.ROOT / "g2v", copy / "g2v", ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.setattr(codehash, "ROOT", copy)
-    params = P.load_params(TINY)
-    store = Store(tmp_path / "store")
-    before = build_plan(params, store)
-    helper = copy / "g2v" / "train" / "common.py"
-    helper.write_text(helper.read_text() + "\n# an edit\n")
-    after = build_plan(params, store)
+    codehash.module_file.cache_clear()  # it memoises paths under ROOT
+    try:
+        params = P.load_params(TINY)
+        store = Store(tmp_path / "store")
+        before = build_plan(params, store)
+        helper = copy / "g2v" / "train" / "common.py"
+        helper.write_text(helper.read_text() + "\n# an edit\n")
+        after = build_plan(params, store)
+    finally:
+        monkeypatch.undo()
+        codehash.module_file.cache_clear()
     changed = {n for n in before.stages if before.key(n) != after.key(n)}
     users = {n for n in before.stages if "g2v/train/common.py" in before.stages[n].code_files}
-    assert changed == users | {d for u in users for d in descendants(u)} & set(before.stages)
+    assert changed == users | ({d for u in users for d in descendants(u)} & set(before.stages))
     assert "ingest" not in changed and "dae" in changed
 
 

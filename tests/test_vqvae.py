@@ -58,7 +58,7 @@ def data():
 @pytest.fixture(scope="module", params=["soft", "hard", "none"])
 def trained(request, data):
     train, val, _ = data
-    model, curve, metrics = train_vqvae(train, val, tiny_config(request.param), epochs=15,
+    model, curve, metrics = train_vqvae(train, val, tiny_config(request.param), epochs=10,
                                         batch_size=32, lr=3e-3, patience=None, seed=0,
                                         kmeans_n_init=2)
     return request.param, model, curve, metrics
@@ -253,21 +253,21 @@ def test_init_codebook_puts_codes_on_samples_and_sets_the_spread():
 def test_training_reconstructs_and_clusters(trained, data):
     quantizer, model, curve, metrics = trained
     _, val, val_labels = data
-    assert metrics["ratio"] < 0.3, metrics
-    assert metrics["token_ratio"] < 0.3, metrics  # decoding the token alone, as generation does
+    assert metrics["ratio"] < 0.2, metrics
+    assert metrics["token_ratio"] < 0.2, metrics  # decoding the token alone, as generation does
     assert metrics["codes_used"] > 1 and metrics["ppl_vq"] > 1.5
     tokens = tokenize(model, val)
     assert tokens.dtype == np.int64 and tokens.shape == (len(val),)
     assert purity(tokens, val_labels) > 0.95
     assert metrics["codebook_size"] == 16
     assert list(curve.columns[:5]) == ["epoch", "train_recon", "val_recon", "train_ppl", "val_ppl"]
-    assert len(curve) == metrics["epochs_run"] == 15
+    assert len(curve) == metrics["epochs_run"] == 10
     if quantizer == "none":
         assert bool(model.centroids_fitted) and curve["train_ppl"].isna().all()
 
 
 def test_training_metrics_are_consistent(trained, data):
-    _, model, _, metrics = trained
+    _, model, curve, metrics = trained
     train, val, _ = data
     expected = float(((val - train.mean(0)) ** 2).mean())
     assert metrics["mean_chunk_val_mse"] == pytest.approx(expected, rel=1e-6)
@@ -278,6 +278,7 @@ def test_training_metrics_are_consistent(trained, data):
         token_recon = model.decode_tokens(tokens)
         assert torch.mean((token_recon - x) ** 2).item() == pytest.approx(
             metrics["val_token_recon_mse"], rel=1e-4)
+    assert metrics["val_recon_mse"] == pytest.approx(curve["val_recon"].min(), rel=1e-4)  # best kept
     train_tokens = tokenize(model, train)
     assert metrics["ppl_vq"] == pytest.approx(token_perplexity(train_tokens, 16))
     assert metrics["codes_used"] == len(np.unique(train_tokens))
@@ -308,6 +309,16 @@ def test_training_is_deterministic_for_a_seed(quantizer, data):
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
     assert curve_a.equals(curve_b)
     assert any(not torch.equal(sa[k], sc[k]) for k in sa)
+
+
+def test_early_stopping_ends_training(data):
+    train, val, _ = data
+    # a learning rate this large stops improving the validation loss within a few epochs
+    _, curve, metrics = train_vqvae(train[::2], val, tiny_config("hard"), epochs=100,
+                                    batch_size=50, lr=0.3, patience=2, seed=0)
+    assert metrics["epochs_run"] < 100
+    assert metrics["epochs_run"] - 1 - metrics["best_epoch"] == 2
+    assert curve["reseeded"].iloc[-1] == 0  # no reseeding after the last epoch
 
 
 def test_bad_inputs_are_rejected(data):

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import json
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -15,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PROJECT_PACKAGES = ("g2v",)
 
 
+@lru_cache(maxsize=None)
 def module_file(module: str) -> Path | None:
     parts = module.split(".")
     if parts[0] not in PROJECT_PACKAGES:
@@ -31,15 +34,51 @@ def _package_of(module: str, is_package: bool) -> str:
     return module if is_package else module.rpartition(".")[0]
 
 
-@lru_cache(maxsize=None)
+# Parsing is most of the cost of `g2v status`: the import lists of unchanged files are kept on disk.
+_DISK: dict[str, list] = {}
+_DISK_DIRTY = False
+
+
+def load_import_cache(path: Path) -> None:
+    global _DISK
+    try:
+        _DISK = json.loads(path.read_text())
+    except (OSError, ValueError):
+        _DISK = {}
+
+
+def save_import_cache(path: Path) -> None:
+    global _DISK_DIRTY
+    if not _DISK_DIRTY:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(_DISK))
+    os.replace(tmp, path)
+    _DISK_DIRTY = False
+
+
 def _imports(path: Path, mtime_ns: int) -> tuple[str, ...]:
+    global _DISK_DIRTY
+    size = path.stat().st_size
+    entry = _DISK.get(str(path))
+    if entry is not None and entry[0] == mtime_ns and entry[1] == size:
+        return tuple(entry[2])
+    found = _parse_imports(path, mtime_ns)
+    _DISK[str(path)] = [mtime_ns, size, list(found)]
+    _DISK_DIRTY = True
+    return found
+
+
+@lru_cache(maxsize=None)
+def _parse_imports(path: Path, mtime_ns: int) -> tuple[str, ...]:
     """Project modules named by the import statements of one file (mtime in the cache key)."""
     rel = path.relative_to(ROOT)
     is_package = path.name == "__init__.py"
     module = ".".join(rel.with_suffix("").parts[:-1] if is_package else rel.with_suffix("").parts)
     tree = ast.parse(path.read_bytes(), filename=str(path))
     found: list[str] = []
-    for node in ast.walk(tree):
+    for node in _statements(tree.body):
         if isinstance(node, ast.Import):
             found.extend(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -54,6 +93,18 @@ def _imports(path: Path, mtime_ns: int) -> tuple[str, ...]:
             # `from pkg import name` may name a submodule.
             found.extend(f"{base}.{alias.name}" for alias in node.names)
     return tuple(m for m in found if m.split(".")[0] in PROJECT_PACKAGES)
+
+
+def _statements(body: list[ast.stmt]):
+    """Every statement, nested ones included; imports are statements, so expressions need no visit (a full
+    ast.walk costs most of `g2v status`'s time)."""
+    for node in body:
+        yield node
+        for name in ("body", "orelse", "finalbody", "handlers", "cases"):
+            inner = getattr(node, name, None)
+            if isinstance(inner, list) and inner and isinstance(inner[0], (ast.stmt, ast.excepthandler,
+                                                                             ast.match_case)):
+                yield from _statements(inner)
 
 
 def closure(module: str) -> list[Path]:

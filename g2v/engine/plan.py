@@ -14,6 +14,7 @@ from typing import Any
 
 from g2v import params as P
 from g2v import pipeline
+from g2v.engine import codehash
 from g2v.engine.codehash import code_files, code_hash
 from g2v.engine.filehash import FileHasher
 from g2v.engine.store import Store
@@ -84,6 +85,7 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
         keep = set(pipeline.ancestors(until, stages)) | {until}
         stages = tuple(s for s in stages if s.name in keep)
     hasher = FileHasher(store.cache_dir / "filehash.json")
+    codehash.load_import_cache(store.cache_dir / "imports.json")
     planned: dict[str, StagePlan] = {}
     for s in stages:
         flat, nested = _declared(params, s.params)
@@ -94,6 +96,7 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
         key = _hash_json({"stage": s.name, "params": flat, "code": chash, "inputs": inputs, "files": raw})
         planned[s.name] = StagePlan(s.name, key, inputs, flat, chash, files, raw, nested)
     hasher.save()
+    codehash.save_import_cache(store.cache_dir / "imports.json")
     return Plan(params, store, planned)
 
 

@@ -97,6 +97,7 @@ def cmd_experiment(args) -> int:
         return 0
     note = PRESETS[definition.preset].doc if definition.preset in PRESETS else ""
     experiment = ExperimentRun(definition, folder, store, out=lambda s: print(s, flush=True), title_note=note)
+    experiment.plan()
     with folder.lock():
         experiment.start(force_new=args.force_new)
         mode = f"{args.workers} at a time through Prefect" if args.workers else "one after another, no Prefect"

@@ -172,7 +172,14 @@ class ExperimentRun:
                 entry["status"] = "failed"
         return entry
 
+    def plan(self) -> None:
+        """Plans every point: a bad key or value fails here, before the folder is touched."""
+        self.points = plan_points(self.definition, self.store)
+
     def start(self, force_new: bool) -> None:
+        """Checks the stored definition and writes the record; call with the folder's lock held."""
+        if not self.points:
+            self.plan()
         existing = self.folder.definition()
         if existing is not None:
             diff = self.definition.differences(existing)
@@ -182,7 +189,6 @@ class ExperimentRun:
                                  "or choose another name")
             if diff:
                 self.folder.clear_results()
-        self.points = plan_points(self.definition, self.store)
         old = self.folder.load() or {}
         old_points = {p["name"]: p for p in old.get("points", [])}
         self.record = {

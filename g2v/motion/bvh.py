@@ -532,10 +532,11 @@ def _parse_values_careful(data: bytes, start: int, first_line: int, n_frames: in
     while pos < len(data):
         nl = data.find(b"\n", pos)
         nl = len(data) if nl < 0 else nl
-        toks = data[pos:nl].split()  # CR of CRLF is whitespace to split()
+        toks = data[pos:nl].split()  # the CR of CRLF is whitespace to split()
         pos = nl + 1
         lineno += 1
-        if toks:
+        if not toks:
+            continue
         if row >= n_frames:
             raise InputError(path, f"more motion rows than 'Frames: {n_frames}' declares", line=lineno,
                              frame=row)
@@ -546,12 +547,10 @@ def _parse_values_careful(data: bytes, start: int, first_line: int, n_frames: in
             try:
                 v = float(tok)
             except ValueError:
-                text = tok.decode("utf-8", errors="replace")
-                raise InputError(path, f"value {k + 1} of {n_channels} is {text!r}, expected a number",
+                raise InputError(path, f"value {k + 1} of {n_channels} is {_text(tok)!r}, expected a number",
                                  line=lineno, frame=row) from None
             if not math.isfinite(v):
-                text = tok.decode("utf-8", errors="replace")
-                raise InputError(path, f"value {k + 1} of {n_channels} is {text!r}, expected a finite "
+                raise InputError(path, f"value {k + 1} of {n_channels} is {_text(tok)!r}, expected a finite "
                                  f"number", line=lineno, frame=row)
             out[row, k] = v
         row += 1
@@ -559,6 +558,10 @@ def _parse_values_careful(data: bytes, start: int, first_line: int, n_frames: in
         raise InputError(path, f"motion is truncated: 'Frames: {n_frames}' but only {row} rows found",
                          line=max(lineno, first_line))
     return out
+
+
+def _text(token: bytes) -> str:
+    return token.decode("utf-8", errors="replace")
 
 
 # ----------------------------------------------------------------------------------------------------------

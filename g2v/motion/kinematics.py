@@ -6,6 +6,8 @@ before children in a BVH skeleton); every frame is handled in one vectorised ste
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from g2v.motion.bvh import Skeleton
@@ -21,29 +23,32 @@ def _needed(skeleton: Skeleton, targets: list[int]) -> np.ndarray:
     return need
 
 
-def _fk(parents: np.ndarray, local_rot: np.ndarray, local_trans: np.ndarray,
-        need: np.ndarray) -> np.ndarray:
-    """local_rot (F, N, 3, 3), local_trans (F, N, 3) or (N, 3) -> world positions (F, N, 3).
+def _fk(parents: np.ndarray, local_rot: Callable[[int], np.ndarray], local_trans: Callable[[int], np.ndarray],
+        need: np.ndarray) -> dict[int, np.ndarray]:
+    """World positions {joint: (F, 3)} of the joints in `need` (with all their ancestors in it too).
 
-    Joints outside `need` are left as NaN so that using one by mistake cannot pass silently.
+    local_rot(j) -> (F, 3, 3) and local_trans(j) -> (F, 3) or (3,) give each joint's local transform. Each
+    joint's arrays are kept contiguous on their own: slicing a joint out of an (F, N, ...) array strides
+    through all of its memory for every joint, which costs far more than the arithmetic.
     """
-    F, N = local_rot.shape[:2]
-    pos = np.full((F, N, 3), np.nan)
-    world_rot = np.empty((F, N, 3, 3))
-    per_frame = local_trans.ndim == 3
-    for j in range(N):
-        if not need[j]:
-            continue
-        t = local_trans[:, j] if per_frame else local_trans[j]
-        p = parents[j]
+    pos: dict[int, np.ndarray] = {}
+    rot: dict[int, np.ndarray] = {}
+    for j in np.flatnonzero(need):
+        j = int(j)
+        p = int(parents[j])
+        t = np.asarray(local_trans(j), dtype=np.float64)
+        L = np.ascontiguousarray(local_rot(j), dtype=np.float64)
         if p < 0:
-            pos[:, j] = t
-            world_rot[:, j] = local_rot[:, j]
+            pos[j] = np.broadcast_to(t, (L.shape[0], 3)).copy()
+            rot[j] = L
+            continue
+        if p >= j:
+            raise ValueError(f"joint {j} comes before its parent {p}; FK needs parents first")
+        if t.ndim == 1:
+            pos[j] = pos[p] + rot[p] @ t  # (F, 3)
         else:
-            if p >= j:
-                raise ValueError(f"joint {j} comes before its parent {p}; FK needs parents first")
-            pos[:, j] = pos[:, p] + np.einsum("fab,fb->fa", world_rot[:, p], np.broadcast_to(t, (F, 3)))
-            world_rot[:, j] = world_rot[:, p] @ local_rot[:, j]
+            pos[j] = pos[p] + (rot[p] @ t[:, :, None])[:, :, 0]
+        rot[j] = rot[p] @ L  # (F, 3, 3)
     return pos
 
 
@@ -59,17 +64,26 @@ def forward_kinematics(skeleton: Skeleton, values: np.ndarray, joints: list[str]
         raise ValueError(f"values must be (frames, {skeleton.n_channels}), got {values.shape}")
     targets = list(range(len(skeleton.joints))) if joints is None else [skeleton.index(j) for j in joints]
     need = _needed(skeleton, targets)
-    F, N = values.shape[0], len(skeleton.joints)
-    local_rot = np.empty((F, N, 3, 3))
-    idx = np.flatnonzero(need)
-    local_rot[:, idx] = skeleton.local_rotations(values, [int(i) for i in idx])
-    trans = skeleton.local_translations(values)
     parents = skeleton.parents
-    if zero_root:
-        roots = parents < 0
-        local_rot[:, roots] = np.eye(3)
-        trans[:, roots] = 0.0
-    return _fk(parents, local_rot, trans, need)[:, targets]
+    F = values.shape[0]
+
+    def local_rot(j: int) -> np.ndarray:
+        if zero_root and parents[j] < 0:
+            return np.broadcast_to(np.eye(3), (F, 3, 3))
+        return skeleton.local_rotations(values, [j])[:, 0]
+
+    def local_trans(j: int) -> np.ndarray:
+        if zero_root and parents[j] < 0:
+            return np.zeros(3)
+        cols, axes = skeleton.position_columns(j)
+        if cols.size == 0:
+            return skeleton.joints[j].offset
+        t = np.broadcast_to(skeleton.joints[j].offset.astype(np.float64), (F, 3)).copy()
+        t[:, axes] = values[:, cols]
+        return t
+
+    pos = _fk(parents, local_rot, local_trans, need)
+    return np.stack([pos[j] for j in targets], axis=1) if targets else np.zeros((F, 0, 3))
 
 
 def fk_from_rotations(skeleton: Skeleton, local_rotations: np.ndarray, root_positions: np.ndarray) -> np.ndarray:
@@ -85,7 +99,7 @@ def fk_from_rotations(skeleton: Skeleton, local_rotations: np.ndarray, root_posi
     root_positions = np.asarray(root_positions, dtype=np.float64)
     if root_positions.shape != (F, 3):
         raise ValueError(f"root_positions must be ({F}, 3), got {root_positions.shape}")
-    trans = np.broadcast_to(np.stack([j.offset for j in skeleton.joints]).astype(np.float64), (F, N, 3)).copy()
     parents = skeleton.parents
-    trans[:, parents < 0] = root_positions[:, None, :]
-    return _fk(parents, local_rotations, trans, np.ones(N, dtype=bool))
+    pos = _fk(parents, lambda j: local_rotations[:, j],
+              lambda j: root_positions if parents[j] < 0 else skeleton.joints[j].offset, np.ones(N, dtype=bool))
+    return np.stack([pos[j] for j in range(N)], axis=1)

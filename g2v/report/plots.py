@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from g2v.report.style import GROUND_TRUTH, system_colour, system_label
 
@@ -45,7 +46,7 @@ def plot_histograms(counts: Mapping[str, np.ndarray], edges: np.ndarray, path: P
         raise ValueError(f"edges must be 1-D with at least 2 entries, got shape {edges.shape}")
     for system, c in counts.items():
         if np.shape(c) != (len(edges) - 1,):
-            raise ValueError(f"{system}: {np.shape(c)} counts for {len(edges) - 1} bins")
+            raise ValueError(f"{system}: {np.size(c)} counts for {len(edges) - 1} bins")
     fig = _new_figure(7.0, 3.6)
     ax = fig.add_subplot()
     smallest, last = 1.0, edges[1]
@@ -166,6 +167,7 @@ def plot_training_curves(curves: Mapping[str, pd.DataFrame], path: Path, *, colu
             ax.legend(frameon=False, fontsize=7)
         ax.set_title(f"{stage}: {s}", fontsize=9)
         ax.set_xlabel("epoch", fontsize=8)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.25)
     return _save(fig, path)

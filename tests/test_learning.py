@@ -1,0 +1,231 @@
+"""The models learn the demo corpus: what the pipeline must show on data with a known answer.
+
+The demo corpus plants six gestures, each started by its trigger word on a whole second of clip time
+(relation.json), so with 20-frame chunks at 20 fps every planted gesture fills exactly one chunk. On a small
+demo corpus (8 clips of 20 s; the last two are the test clips) with small models, one store built once for the
+module:
+
+- the DAE and the VQ-VAE reconstruct validation data far better than the mean frame / mean chunk, and the
+  VQ-VAE spreads the chunks over many codes;
+- the chunks of each planted gesture fall mostly on one token, a different one per gesture (purity);
+- the translator beats always predicting the most frequent token, and on the test clips' trigger words it
+  generates the planted gestures' tokens far more often than chance;
+- every quantiser variant and the "without DAE" ablation train and tokenise; a codebook change reuses the
+  upstream artifacts; every generated BVH reads back with the clip's duration (and imports in Blender when
+  `bpy` is there); the BT baseline is trained.
+
+Figures are printed (pytest -s shows them); thresholds sit well inside what was measured (see the asserts).
+"""
+from __future__ import annotations
+
+import json
+from collections import Counter
+from importlib.util import find_spec
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from g2v.engine.runner import run_stages
+from g2v.engine.session import open_plan
+from g2v.engine.store import read_manifest
+from g2v.motion.bvh import read_bvh
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "tests" / "tiny_params.yaml"
+
+# On top of tiny_params.yaml: enough data and epochs for the relation to be learnable, still a minute or so.
+LEARN = [
+    "data.demo.n_clips=8", "data.demo.clip_seconds=20.0",
+    "dae.epochs=30", "dae.batch_size=128", "dae.patience=5",
+    "vqvae.hidden=48", "vqvae.latent_dim=96", "vqvae.codebook_size=48", "vqvae.stride=5",
+    "vqvae.epochs=25", "vqvae.batch_size=32", "vqvae.patience=6", "vqvae.lr=0.002",
+    "chunk.min_words=2",
+    "translator.hidden=48", "translator.token_embed=32", "translator.epochs=60", "translator.batch_size=8",
+    "translator.patience=12", "translator.lr=0.002",
+]
+FAST_VQ = ["vqvae.epochs=2", "vqvae.codebook_size=16", "vqvae.patience=2"]
+
+
+def _run(store: Path, overrides: list[str], until: str):
+    return {r.stage: r for r in run_stages(open_plan(TINY, LEARN + overrides, store, until=until))}
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("learning") / "artifacts"
+    _run(root, [], "generate")
+    return root
+
+
+def _artifact(store: Path, stage: str) -> Path:
+    plan = open_plan(TINY, LEARN, store, until=stage)
+    return plan.store.path(stage, plan.key(stage))
+
+
+def _metrics(store: Path, stage: str) -> dict:
+    return read_manifest(_artifact(store, stage))["metrics"]
+
+
+def _relation(store: Path) -> dict:
+    return json.loads((_artifact(store, "ingest") / "relation.json").read_text())
+
+
+def _event_chunk(start: float, fps: float, n: int) -> int:
+    j = start * fps / n
+    assert abs(j - round(j)) < 1e-6, f"planted onset {start} s does not start a {n}-frame chunk at {fps} fps"
+    return int(round(j))
+
+
+def _gesture_tokens(store: Path) -> tuple[dict[str, list[int]], dict[str, int]]:
+    """gesture -> tokens of the training chunks that start at its planted onsets, and its majority token."""
+    relation = _relation(store)
+    chunks = pd.read_parquet(_artifact(store, "chunk") / "chunks.parquet")
+    train = chunks[(chunks["split"] == "train") & ~chunks["mirrored"].astype(bool)]
+    token_at = {(r.clip, int(r.chunk)): int(r.token) for r in train.itertuples(index=False)}
+    by_gesture: dict[str, list[int]] = {}
+    for e in relation["events"]:
+        key = (e["clip"], _event_chunk(e["start"], 20.0, 20))
+        if key in token_at:
+            by_gesture.setdefault(e["gesture"], []).append(token_at[key])
+    majority = {g: Counter(t).most_common(1)[0][0] for g, t in by_gesture.items()}
+    return by_gesture, majority
+
+
+# --- the frame and chunk autoencoders -------------------------------------------------------------------
+
+def test_dae_beats_the_mean_frame(store):
+    m = _metrics(store, "dae")
+    print(f"\nDAE val MSE {m['val_mse']:.5f}, mean frame {m['mean_frame_val_mse']:.5f}, ratio {m['ratio']:.3f}")
+    assert m["ratio"] < 0.3
+
+
+def test_vqvae_beats_the_mean_chunk_and_uses_many_codes(store):
+    m = _metrics(store, "vqvae")
+    print(f"\nVQ-VAE val ratio {m['ratio']:.3f} (token decoding {m['token_ratio']:.3f}); PPL_VQ {m['ppl_vq']:.1f}, "
+          f"{m['codes_used']} of {m['codebook_size']} codes used, {m['train_chunks']} training chunks")
+    assert m["ratio"] < 0.5
+    assert m["token_ratio"] < 0.6
+    assert m["codebook_size"] == 48
+    assert m["ppl_vq"] > 0.3 * m["codebook_size"]
+
+
+def test_planted_gestures_fall_on_their_own_tokens(store):
+    by_gesture, majority = _gesture_tokens(store)
+    assert len(by_gesture) == 6, by_gesture
+    purity = {g: t.count(majority[g]) / len(t) for g, t in by_gesture.items()}
+    print("\npurity " + ", ".join(f"{g} {p:.2f} (n={len(by_gesture[g])}, token {majority[g]})"
+                                  for g, p in sorted(purity.items())))
+    print(f"mean purity {np.mean(list(purity.values())):.2f}")
+    assert len(set(majority.values())) == len(majority), f"gestures share a majority token: {majority}"
+    assert np.mean(list(purity.values())) >= 0.6
+    assert min(purity.values()) >= 0.4
+
+
+# --- the translator and generation ----------------------------------------------------------------------
+
+def test_translator_beats_the_majority_token(store):
+    m = _metrics(store, "translator")
+    print(f"\ntranslator val token accuracy {m['val_token_acc']:.3f}, majority token {m['majority_acc']:.3f}, "
+          f"BLEU-4 {m['val_bleu4']:.3f}")
+    assert m["val_token_acc"] > m["majority_acc"] + 0.1
+
+
+def _generated_sequences(store: Path) -> dict[str, dict[int, int]]:
+    """clip -> chunk index -> generated token, from generate's tokens.parquet."""
+    rows = pd.read_parquet(_artifact(store, "generate") / "tokens.parquet")
+    out: dict[str, dict[int, int]] = {}
+    for r in rows.itertuples(index=False):
+        seq = out.setdefault(r.clip, {})
+        for i, t in enumerate(r.tokens):
+            # Consecutive windows share one chunk (the carried token): it must agree.
+            assert seq.setdefault(int(r.start_chunk) + i, int(t)) == int(t)
+    return out
+
+
+def test_trigger_words_generate_the_planted_tokens(store):
+    _, majority = _gesture_tokens(store)
+    generated = _generated_sequences(store)
+    events = [e for e in _relation(store)["events"] if e["clip"] in generated]
+    assert len(events) >= 8, "too few planted events in the test clips to measure anything"
+    counts = Counter(t for seq in generated.values() for t in seq.values())
+    total = sum(counts.values())
+    hits, chance = [], []
+    for e in events:
+        want = majority[e["gesture"]]
+        hits.append(generated[e["clip"]].get(_event_chunk(e["start"], 20.0, 20)) == want)
+        chance.append(counts[want] / total)
+    rate, base = float(np.mean(hits)), float(np.mean(chance))
+    print(f"\nplanted-token rate on the test clips' trigger words {rate:.2f} ({sum(hits)}/{len(hits)}), "
+          f"chance {base:.3f}")
+    assert rate >= 0.5
+    assert rate >= 4 * base
+
+
+def test_generated_bvh_reads_back_with_the_clip_duration(store):
+    clips = pd.read_parquet(_artifact(store, "ingest") / "clips.parquet").set_index("clip")
+    files = sorted((_artifact(store, "generate") / "bvh").glob("*.bvh"))
+    assert [f.stem for f in files] == sorted(clips.index[clips["split"] == "test"])
+    for f in files:
+        motion = read_bvh(f)
+        assert motion.fps == pytest.approx(20.0)
+        assert abs(motion.duration - float(clips.loc[f.stem, "duration"])) <= 1.0 / 20.0 + 1e-9, f.name
+        assert np.isfinite(motion.values).all()
+
+
+def test_generated_bvh_imports_in_blender(store):
+    bpy = pytest.importorskip("bpy")
+    path = sorted((_artifact(store, "generate") / "bvh").glob("*.bvh"))[0]
+    motion = read_bvh(path)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    result = bpy.ops.import_anim.bvh(filepath=str(path), global_scale=0.01, rotate_mode="NATIVE",
+                                     use_fps_scale=False, frame_start=1, update_scene_duration=True)
+    assert result == {"FINISHED"}
+    arm = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
+    assert sorted(b.name for b in arm.pose.bones) == sorted(motion.skeleton.names)
+    scene = bpy.context.scene
+    assert scene.frame_end - scene.frame_start + 1 == motion.n_frames
+
+
+# --- variants and caching -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("variant", [["vqvae.quantizer=soft"], ["vqvae.quantizer=hard"],
+                                     ["vqvae.quantizer=none"], ["dae.enabled=false"]],
+                         ids=["soft", "hard", "none", "no-dae"])
+def test_variants_train_and_tokenise(store, variant):
+    results = _run(store, FAST_VQ + variant, "chunk")
+    assert results["vqvae"].status == "ran" and results["chunk"].status == "ran"
+    upstream = ["ingest", "preprocess"] + ([] if "dae.enabled=false" in variant else ["dae", "encode"])
+    assert all(results[s].status == "cached" for s in upstream), {s: results[s].status for s in upstream}
+    chunks = pd.read_parquet(results["chunk"].path / "chunks.parquet")
+    windows = pd.read_parquet(results["chunk"].path / "windows.parquet")
+    assert len(chunks) and len(windows)
+    assert chunks["token"].between(0, 15).all()
+    assert all(len(t) == 6 and all(0 <= x < 16 for x in t) for t in windows["tokens"])
+    assert chunks["token"].nunique() >= 3
+    vq = read_manifest(results["vqvae"].path)["metrics"]
+    assert vq["val_recon_mse"] < vq["mean_chunk_val_mse"]
+
+
+def test_codebook_size_change_keeps_the_upstream_cached(store):
+    before = open_plan(TINY, LEARN, store)
+    after = open_plan(TINY, LEARN + ["vqvae.codebook_size=32"], store)
+    for s in ("ingest", "preprocess", "dae", "encode"):
+        assert after.key(s) == before.key(s) and after.store.is_complete(s, after.key(s)), s
+    for s in ("vqvae", "chunk", "translator", "generate"):
+        assert after.key(s) != before.key(s), s
+
+
+# --- the BT baseline ------------------------------------------------------------------------------------
+
+def test_baseline_bt_is_trained(store):
+    if find_spec("g2v.stages.baseline_bt") is None:
+        pytest.skip("the baseline_bt stage is not implemented yet")
+    result = _run(store, ["baseline_bt.epochs=6", "baseline_bt.patience=6"], "baseline_bt")["baseline_bt"]
+    manifest = read_manifest(result.path)
+    curve = pd.DataFrame(manifest["tables"].get("curve") or pd.read_parquet(result.path / "curve.parquet"))
+    print(f"\nBT train loss {curve['train_loss'].iloc[0]:.4f} -> {curve['train_loss'].iloc[-1]:.4f} over "
+          f"{len(curve)} epochs")
+    assert len(curve) >= 2
+    assert curve["train_loss"].iloc[-1] < 0.9 * curve["train_loss"].iloc[0]
