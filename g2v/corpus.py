@@ -74,7 +74,7 @@ def list_clips(data: dict, root: Path) -> list[ClipFiles]:
     return [ClipFiles(m.stem, m, transcripts.get(m.stem)) for m in motions]
 
 
-def corpus_files(params: dict) -> list[Path]:
+def corpus_files(params: dict, stage: str = "ingest") -> list[Path]:
     """Every raw file ingest reads (hashed by content for its key); none for the demo corpus."""
     data = params["data"]
     root = corpus_root(data)
@@ -118,12 +118,12 @@ def assign_splits(clips: list[str], val, test) -> dict[str, str]:
     return split
 
 
-def embedding_files(params: dict) -> list[Path]:
-    """The translator's word-vector file, hashed by content, when it reads one (fasttext:PATH)."""
-    spec = params["translator"]["embedding"]
+def embedding_files(params: dict, stage: str) -> list[Path]:
+    """A stage's word-vector file (its section's `embedding: fasttext:PATH`), hashed by content."""
+    spec = params[stage]["embedding"]
     if spec.startswith("fasttext:"):
         path = Path(spec.removeprefix("fasttext:")).expanduser().resolve()
         if not path.is_file():
-            raise ParamError(f"translator.embedding: '{path}' is not a file")
+            raise ParamError(f"{stage}.embedding: '{path}' is not a file")
         return [path]
     return []

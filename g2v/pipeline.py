@@ -17,7 +17,8 @@ class Stage:
     params: tuple[str, ...]
     module: str
     doc: str
-    # "module:function" returning the raw files the stage reads (hashed by content), or None.
+    # "module:function" returning the raw files the stage reads (hashed by content), or None; it is called
+    # with the params and the stage's name.
     files: str | None = None
     tags: tuple[str, ...] = field(default=())
 
@@ -41,8 +42,8 @@ STAGES: tuple[Stage, ...] = (
           "g2v.stages.translator", "seq2seq words -> gesture tokens", files="g2v.corpus:embedding_files"),
     Stage("generate", ("ingest", "preprocess", "dae", "vqvae", "chunk", "translator"), ("generate",),
           "g2v.stages.generate", "test clips: words -> tokens -> poses -> BVH"),
-    Stage("baseline_bt", ("ingest", "preprocess", "chunk"), ("baseline_bt",), "g2v.stages.baseline_bt",
-          "Yoon et al. 2019 text baseline: words -> poses frame by frame"),
+    Stage("baseline_bt", ("ingest", "preprocess"), ("baseline_bt",), "g2v.stages.baseline_bt",
+          "Yoon et al. 2019 text baseline: words -> poses frame by frame", files="g2v.corpus:embedding_files"),
     Stage("baseline_mean", ("ingest", "preprocess"), ("baseline_mean",), "g2v.stages.baseline_mean",
           "the mean training pose for every frame"),
     Stage("baseline_random", ("ingest", "preprocess", "chunk"), ("baseline_random",),

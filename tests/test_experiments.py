@@ -135,8 +135,10 @@ def test_results_md_bolds_the_best_value_of_each_marked_column(lab):
         best = values.min() if better == "lower" else values.max()
         assert bold == [v == best for v in values] and any(bold)
         checked += 1
-    i = header.index("vqvae/train_chunks")  # a count: no better direction, never bold
-    assert not any(r[i].startswith("**") for r in rows) and checked == 2
+    assert checked == 2 and not any("**" in c for c in header)
+    # The same chunks for every seed: listed under the table, not a column.
+    assert "vqvae/train_chunks" not in header
+    assert "vqvae/train_chunks 23" in (lab.root / "seeds" / "results.md").read_text()
 
 
 # --- definitions and errors --------------------------------------------------------------------------------
@@ -272,13 +274,15 @@ def test_markdown_bolds_known_best_cells_ties_included_and_shows_spread():
     md = R.results_markdown(df, ["k"], "T")
     table = [line for line in md.splitlines() if line.startswith("| ")]
     assert table == [
-        "| point | status | k | proposed/fgd ↓ | proposed/bleu4 ↑ | proposed/jerk | ground_truth/fgd ↓ |",
-        "| a | done | 1 | 3 | **0.5** | 10 ± 1 | 0 |",
-        "| b | done | 2 | **2** | **0.5** | 20 | 0 |",
-        "| c | pending | 3 | - | - | - | - |",
-        "| d | done | 4 | 4 | 0.25 | 15 | 0 |",
+        "| point | status | k | proposed/fgd ↓ | proposed/bleu4 ↑ | proposed/jerk |",
+        "| a | done | 1 | 3 | **0.5** | 10 ± 1 |",
+        "| b | done | 2 | **2** | **0.5** | 20 |",
+        "| c | pending | 3 | - | - | - |",
+        "| d | done | 4 | 4 | 0.25 | 15 |",
     ]
-    assert "3 of 4 points done" in md
+    assert "The same for every point: ground_truth/fgd 0." in md and "3 of 4 points done" in md
+    one = R.results_markdown(df.iloc[:1], ["k"], "T")  # a single point: nothing to compare, every column shown
+    assert "| point | k | proposed/fgd ↓ | proposed/bleu4 ↑ | proposed/jerk | ground_truth/fgd ↓ |" in one
 
 
 # --- parallel points through Prefect ----------------------------------------------------------------------

@@ -72,7 +72,7 @@ def raw_files(stage: pipeline.Stage, params: dict, hasher: FileHasher) -> dict[s
     if stage.files is None:
         return {}
     mod, fn = stage.files.split(":")
-    paths: list[Path] = getattr(import_module(mod), fn)(params)
+    paths: list[Path] = getattr(import_module(mod), fn)(params, stage.name)
     return {str(p): hasher.hash(p) for p in paths}
 
 

@@ -14,8 +14,10 @@ Which way is better, per metric (the part after the last "/"):
   (reconstruction error relative to a trivial predictor) lower; ppl, perplexity, bleu, planted, acc, accuracy
   higher; a digit suffix is ignored (bleu4). Names starting with "mean_" or "majority_" are the trivial
   predictors a stage reports beside its model, and counts, epochs and sizes match no word: neither is marked.
-results.md bolds the best value of each marked column (all of them on a tie); a column whose values are all
-equal (the ground truth's own row of metrics, say) has no best and is not bolded.
+results.md bolds the best value of each marked column (all of them on a tie). With more than one point done, a
+metric that is the same for every point (the ground truth's own metrics, a baseline the varied params do not
+reach) leaves the table for a list below it, so the table shows what the experiment changed; results.parquet
+keeps every column.
 """
 from __future__ import annotations
 
@@ -115,8 +117,27 @@ def format_value(v: Any) -> str:
     return str(v).replace("|", "\\|")
 
 
+def _cell(rec: dict[str, Any], column: str) -> str:
+    text = format_value(rec[column])
+    std = rec.get(column + STD_SUFFIX)
+    if text != "-" and std is not None and not (isinstance(std, float) and math.isnan(std)):
+        text += f" ± {format_value(std)}"
+    return text
+
+
+def constant_columns(df: pd.DataFrame, columns: list[str]) -> list[str]:
+    """Metric columns equal (value and spread) across the done points; none while fewer than two are done."""
+    done = df[df["status"] == "done"]
+    if len(done) < 2:
+        return []
+    records = [dict(zip(done.columns, row)) for row in done.itertuples(index=False)]
+    return [c for c in columns if len({_cell(r, c) for r in records}) == 1 and _cell(records[0], c) != "-"]
+
+
 def results_markdown(df: pd.DataFrame, varied: list[str], title: str, note: str = "") -> str:
     metrics = metric_columns(df, varied)
+    constant = constant_columns(df, metrics)
+    metrics = [c for c in metrics if c not in constant]
     header = ["point", *varied]
     for c in metrics:
         arrow = ARROWS.get(direction(c) or "", "")
@@ -135,12 +156,12 @@ def results_markdown(df: pd.DataFrame, varied: list[str], title: str, note: str 
             cells.append(rec["status"])
         cells += [format_value(rec[k]) for k in varied]
         for c in metrics:
-            text = format_value(rec[c])
-            std = rec.get(c + STD_SUFFIX)
-            if text != "-" and std is not None and not (isinstance(std, float) and math.isnan(std)):
-                text += f" ± {format_value(std)}"
+            text = _cell(rec, c)
             cells.append(f"**{text}**" if i in bold[c] else text)
         lines.append("| " + " | ".join(cells) + " |")
+    if constant:
+        first = dict(zip(df.columns, df[df["status"] == "done"].iloc[0]))
+        lines += ["", "The same for every point: " + ", ".join(f"{c} {_cell(first, c)}" for c in constant) + "."]
     done = int((df["status"] == "done").sum())
     lines += ["", f"{done} of {len(df)} points done. Bold: the best value of each column marked ↓ (lower is "
               "better) or ↑ (higher is better); unmarked columns have no better direction (see "

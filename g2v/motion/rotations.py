@@ -157,10 +157,96 @@ def unwrap_euler(angles: np.ndarray, order: str) -> np.ndarray:
 
 
 def project_to_so3(M: np.ndarray) -> np.ndarray:
-    """Nearest rotation matrix (Frobenius norm) to each (..., 3, 3) matrix, via SVD with det forced to +1."""
+    """Nearest rotation matrix (Frobenius norm) to each (..., 3, 3) matrix; float64 inside, input dtype out.
+
+    For det > 0 the nearest rotation is the orthogonal factor of the polar decomposition, which Newton's
+    iteration X <- (g X + X^-T / g) / 2 reaches in two or three steps from the nearly orthonormal matrices
+    this project feeds it (resampled, smoothed, decoded); the inverse-transpose is closed form (cofactors
+    over the determinant), so the whole thing is elementwise arithmetic on 9 rows of entries. Matrices with
+    det <= 0 (their polar factor is a reflection) or that have not converged after _POLAR_MAX_STEPS go to
+    an SVD, with the singular vector of the smallest singular value flipped where that gives det +1.
+    """
     M = _float_array(M)
     if M.shape[-2:] != (3, 3):
         raise ValueError(f"project_to_so3 expects (..., 3, 3) matrices, got shape {M.shape}")
+    flat = M.reshape(-1, 9)
+    out = np.empty(flat.shape, dtype=np.float64)
+    failed = []
+    for start in range(0, flat.shape[0], _POLAR_CHUNK):
+        stop = min(start + _POLAR_CHUNK, flat.shape[0])
+        x = flat[start:stop].T.astype(np.float64)  # (9, n): entry rows, contiguous
+        ok = _polar_newton(x)
+        out[start:stop] = x.T
+        failed.append(np.flatnonzero(~ok) + start)
+    bad = np.concatenate(failed) if failed else np.empty(0, dtype=np.intp)
+    if bad.size:
+        out[bad] = _project_svd(flat[bad].reshape(-1, 3, 3).astype(np.float64)).reshape(-1, 9)
+    return out.astype(M.dtype, copy=False).reshape(M.shape)
+
+
+# Matrices per pass (their nine entry rows and temporaries stay in cache).
+_POLAR_CHUNK = 1 << 13
+_POLAR_MAX_STEPS = 12
+# Newton's polar iteration converges quadratically: once a step moves a matrix by less than this
+# (Frobenius norm), its remaining error is below about the square of it, i.e. at rounding level.
+_POLAR_STEP_TOL = 1e-9
+# Above this step size the iterate is still far from orthogonal and Frobenius-norm scaling of the
+# step (Higham's) speeds it up; near convergence the scale is ~1 and is left out.
+_POLAR_SCALE_ABOVE = 1e-2
+
+
+def _polar_newton(x: np.ndarray) -> np.ndarray:
+    """Replace the (9, n) entry rows x (row 3*r + c holds X[r, c]) by their orthogonal polar factors.
+
+    Returns a mask (n,) of the matrices that converged and had det > 0; the others are to be redone.
+    """
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = x
+    cof = np.empty_like(x)
+    _cofactors(x, cof)
+    det = a00 * cof[0] + a01 * cof[1] + a02 * cof[2]
+    proper = det > 0
+    if not proper.any():
+        return proper
+    step = np.full(x.shape[1], np.inf)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for k in range(_POLAR_MAX_STEPS):
+            if k:
+                _cofactors(x, cof)
+                det = a00 * cof[0] + a01 * cof[1] + a02 * cof[2]
+            if k == 0 or step[proper].max() > _POLAR_SCALE_ABOVE:
+                # g = sqrt(|X^-1|_F / |X|_F) balances the largest and smallest singular values.
+                g = np.sqrt(np.sqrt((cof * cof).sum(axis=0)) / np.abs(det) / np.sqrt((x * x).sum(axis=0)))
+                g = np.where(np.isfinite(g) & (g > 0), g, 1.0)
+                new = (0.5 * g) * x
+                new += cof * (0.5 / (g * det))
+            else:
+                new = 0.5 * x
+                new += cof * (0.5 / det)
+            diff = new - x
+            step = np.sqrt((diff * diff).sum(axis=0))
+            x[:] = new
+            done = step < _POLAR_STEP_TOL
+            if done[proper].all():
+                break
+    return proper & done & np.isfinite(x).all(axis=0)
+
+
+def _cofactors(x: np.ndarray, out: np.ndarray) -> None:
+    """Cofactor matrices of the (9, n) entry rows x into out (same layout): X^-T = cofactors / det."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = x
+    np.subtract(a11 * a22, a12 * a21, out=out[0])
+    np.subtract(a12 * a20, a10 * a22, out=out[1])
+    np.subtract(a10 * a21, a11 * a20, out=out[2])
+    np.subtract(a02 * a21, a01 * a22, out=out[3])
+    np.subtract(a00 * a22, a02 * a20, out=out[4])
+    np.subtract(a01 * a20, a00 * a21, out=out[5])
+    np.subtract(a01 * a12, a02 * a11, out=out[6])
+    np.subtract(a02 * a10, a00 * a12, out=out[7])
+    np.subtract(a00 * a11, a01 * a10, out=out[8])
+
+
+def _project_svd(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation by SVD, det forced to +1: for any input, reflections and near-singular ones too."""
     U, _, Vt = np.linalg.svd(M)
     det = np.linalg.det(U @ Vt)
     # Flipping the singular vector of the smallest singular value turns a reflection into a rotation.

@@ -1,6 +1,7 @@
 """Feature standardisation, fitted on the training split and undone before writing motion.
 
-- "paper": mean 0 and max |x| = 1 per dimension (the paper, section IV.A).
+- "paper": mean 0 and max |x| = 1 per dimension (the paper, section IV.A), the scale floored at 0.01 like the
+  released code's std, so a dimension that hardly moves in training does not blow up on other clips.
 - "released": (x - mean) / max(std, 0.01) (the released code).
 """
 from __future__ import annotations
@@ -27,9 +28,7 @@ class Standardiser:
             raise ParamError(f"preprocess.normalisation: expected one of {METHODS}, got '{method}'")
         mean = x.mean(axis=0)
         if method == "paper":
-            scale = np.abs(x - mean).max(axis=0)
-            # A dimension that never moves (a missing joint's identity) would divide by zero.
-            scale = np.where(scale < 1e-8, 1.0, scale)
+            scale = np.maximum(np.abs(x - mean).max(axis=0), 0.01)
         else:
             scale = np.maximum(x.std(axis=0), 0.01)
         return cls(method, mean.astype(np.float64), scale.astype(np.float64))

@@ -33,6 +33,7 @@ class ReportInfo:
     fgd_windows: int                # real windows FGD compares against
     dae: bool
     curve_stages: list[str] = field(default_factory=list)
+    truth_token_agreement: float = math.nan  # share of test chunks whose recomputed token matches the chunk stage's
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -61,6 +62,10 @@ def _notes(metrics: pd.DataFrame, info: ReportInfo) -> list[str]:
         "perplexity of the token histogram, Hellinger distance to the ground truth's token histogram, and "
         "BLEU-4 of each clip's token sequence against the ground truth's (mean ± std over clips).",
     ]
+    if not math.isnan(info.truth_token_agreement):
+        lines.append(f"- The ground truth's tokens recomputed this way match the chunk stage's tokens on "
+                     f"{100 * info.truth_token_agreement:.1f} % of the test chunks (the two paths differ only by "
+                     "float rounding).")
     if "planted_rate" in set(metrics["metric"]):
         lines.append("- Planted rate (demo corpus only): share of trigger words at which the motion performs the "
                      "gesture the corpus planted there (g2v/demo/relation.py; the ground truth is the ceiling).")

@@ -2,7 +2,6 @@
 
 Reads:  ingest (words.parquet; clips.parquet, skeletons.json, motion/<clip>.parquet for writing BVH);
         preprocess (frames.parquet, clips.parquet, standardiser.npz, joint_map.json); params `baseline_bt`.
-        chunk is a declared input of the DAG but nothing of it is read here.
 Writes: model.pt        {"config", "state_dict"} of g2v.models.bt.BT
         vocab.json      the word vocabulary (built on the training windows' words)
         curve.parquet   epoch, train_loss, val_loss, val_l1 (L1 on the generated frames of the val windows)

@@ -2,7 +2,7 @@
 
 Reads:  ingest (clips.parquet, words.parquet, skeletons.json, relation.json for the demo corpus), preprocess
         (frames.parquet, clips.parquet, standardiser.npz, joint_map.json), dae (model.pt or disabled.json),
-        vqvae (model.pt), the systems generate (as "proposed"), baseline_bt, baseline_mean, baseline_random
+        vqvae (model.pt), chunk (chunks.parquet: to check the tokens), the systems generate (as "proposed"), baseline_bt, baseline_mean, baseline_random
         (poses.parquet each, g2v/systems.py), fgd_extractor (model.pt); training curves (curve.parquet) of dae,
         vqvae, translator, fgd_extractor and baseline_bt where they exist; params `evaluate`,
         `vqvae.chunk_len`.
@@ -186,6 +186,19 @@ def tokens_frame(data: Mapping[str, SystemData]) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)
 
 
+def token_agreement(chunks: pd.DataFrame, truth_tokens: Mapping[str, np.ndarray]) -> float:
+    """Share of the test chunks whose token, recomputed here from the ground truth's rotations, equals the one
+    the chunk stage found from the encoded frames: a check that both paths to the tokens agree (they differ
+    only by float rounding through the standardiser)."""
+    same = total = 0
+    for clip, t in truth_tokens.items():
+        theirs = chunks[(chunks["clip"] == clip) & ~chunks["mirrored"].astype(bool)].sort_values("chunk")
+        k = min(len(t), len(theirs))
+        same += int((theirs["token"].to_numpy()[:k] == t[:k]).sum())
+        total += k
+    return same / total if total else math.nan
+
+
 def _json_number(v: float) -> float | None:
     return None if isinstance(v, float) and math.isnan(v) else v
 
@@ -285,11 +298,13 @@ def run(ctx) -> dict:
                            pd.read_parquet(ingest / "words.parquet"))
         ctx.log(f"video of {clip}: {video.name}")
 
+    agreement = token_agreement(pd.read_parquet(ctx.input("chunk") / "chunks.parquet"), truth.tokens)
+    ctx.log(f"ground-truth tokens agree with the chunk stage's on {100 * agreement:.1f} % of test chunks")
     info = ReportInfo(clips=clips, seconds=float(sum(len(truth.rotations[c]) for c in clips) / fps), fps=fps,
                       chunk_len=n, codebook_size=models.codebook_size, bin_width=bin_width,
                       max_values=max_values, fgd_window=extractor.config.window, fgd_stride=stride,
                       fgd_windows=int(len(features[GROUND_TRUTH])), dae=models.codec is not None,
-                      curve_stages=list(curves))
+                      curve_stages=list(curves), truth_token_agreement=agreement)
     markdown = report_markdown(metrics, info, figures={k: v.name for k, v in figures.items()},
                                video=None if video is None else video.name,
                                planted=planted if relation is not None else None)
