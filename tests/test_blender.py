@@ -12,11 +12,7 @@ from g2v.motion.bvh import Joint, Skeleton, read_bvh, write_bvh
 from g2v.motion.kinematics import forward_kinematics
 from g2v.motion.rotations import ORDERS
 
-bpy = pytest.importorskip("bpy")
-
-SCALE = 0.01  # cm in the file -> m in Blender
-# Blender's default BVH axes (forward -Z, up Y) onto its Z-up world: (x, y, z) -> (x, -z, y).
-AXES = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+from blender import AXES, blender_positions, require_bpy
 
 
 def _skeleton() -> Skeleton:
@@ -36,6 +32,7 @@ def _skeleton() -> Skeleton:
 
 
 def test_blender_import_matches_our_fk(tmp_path):
+    require_bpy()
     sk = _skeleton()
     assert {sk.rotation_order(j) for j in range(len(sk.joints))} == set(ORDERS)
     rng = np.random.default_rng(0)
@@ -45,16 +42,6 @@ def test_blender_import_matches_our_fk(tmp_path):
     path = tmp_path / "orders.bvh"
     write_bvh(path, sk, 1 / 30, values)
     motion = read_bvh(path)
-    ours = forward_kinematics(motion.skeleton, motion.values) @ AXES.T * SCALE  # (F, J, 3) in Blender's frame
-
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    result = bpy.ops.import_anim.bvh(filepath=str(path), global_scale=SCALE, axis_forward="-Z", axis_up="Y",
-                                     rotate_mode="NATIVE", use_fps_scale=False, frame_start=1,
-                                     update_scene_duration=True)
-    assert result == {"FINISHED"}
-    arm = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
-    for f in range(F):
-        bpy.context.scene.frame_set(f + 1)
-        theirs = np.array([list(arm.matrix_world @ arm.pose.bones[name].head) for name in sk.names])
-        np.testing.assert_allclose(theirs / SCALE, ours[f] / SCALE, atol=0.1,
-                                   err_msg=f"frame {f}: Blender and our FK disagree (cm)")
+    ours = forward_kinematics(motion.skeleton, motion.values) @ AXES.T  # (F, J, 3) cm, Blender's axes
+    theirs = blender_positions(path, sk.names, F)
+    np.testing.assert_allclose(theirs, ours, atol=0.1, err_msg="Blender and our FK disagree (cm)")
