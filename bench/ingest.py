@@ -1,7 +1,9 @@
 """Benchmark: reading a Trinity-size BVH, and BVH -> standardised 135-D features, beside np.loadtxt.
 
 Generates (once, into --dir) a 36,000-frame, 69-joint BVH at 59.94 fps with Trinity-like joint names and
-smooth random motion, then times each step in a fresh subprocess so that peak RSS figures do not mix:
+smooth random motion, then times each step in a fresh subprocess so that peak RSS figures do not mix.
+The features path (b) calls what the preprocess stage calls, in its order: read_bvh, the joint map's
+rotations, resample_rotations to 20 fps, features_from_rotations, Standardiser fit and apply.
 
     python bench/ingest.py [--dir bench/.cache] [--repeat 3]
 
@@ -24,12 +26,13 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from g2v.motion.bvh import Joint, Skeleton, read_bvh, write_bvh  # noqa: E402
+from g2v.motion.canonical import features_from_rotations  # noqa: E402
+from g2v.motion.resample import resample_rotations  # noqa: E402
+from g2v.motion.skeleton import resolve_joint_map  # noqa: E402
+from g2v.motion.standardise import Standardiser  # noqa: E402
 
 N_FRAMES = 36_000
 FRAME_TIME = 0.016683  # 59.94 fps, as Trinity's files say
-FEATURE_JOINTS = ["Spine", "Spine1", "Spine2", "Spine3", "Neck", "Neck1", "Head",
-                  "RightShoulder", "RightArm", "RightForeArm", "RightHand",
-                  "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand"]
 ROT = ["Zrotation", "Xrotation", "Yrotation"]
 
 
@@ -110,43 +113,24 @@ def motion_block_start_line(path: Path) -> int:
     raise ValueError(f"{path}: no 'Frame Time:' line")
 
 
-def _resampler():
-    """g2v.motion.resample.resample_rotations if that module exists yet, else None."""
-    try:
-        from g2v.motion.resample import resample_rotations
-    except ImportError:
-        return None
-    return resample_rotations
-
-
-def _linear_resample(R: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
-    """Plain linear interpolation on the dst_fps grid (stand-in while the resampling module is missing)."""
-    n_dst = int(np.floor((R.shape[0] - 1) * dst_fps / src_fps)) + 1
-    u = np.arange(n_dst) * (src_fps / dst_fps)
-    lo = np.minimum(np.floor(u).astype(int), R.shape[0] - 1)
-    hi = np.minimum(lo + 1, R.shape[0] - 1)
-    w = (u - lo)[:, None, None, None]
-    return (1 - w) * R[lo] + w * R[hi]
-
-
 def features(path: Path, times: dict[str, float] | None = None) -> np.ndarray:
-    """The ingest path: read, 15 joints' rotation matrices, 20 fps, standardised (F', 135)."""
+    """The preprocess stage's path for one clip: (F', 135) standardised float32 features at 20 fps."""
     times = {} if times is None else times
     t = time.perf_counter()
     motion = read_bvh(path)
     times["read"] = time.perf_counter() - t
     t = time.perf_counter()
-    R = motion.rotations(FEATURE_JOINTS)  # (F, 15, 3, 3)
+    jm = resolve_joint_map(motion.skeleton.names, "trinity")
+    R = motion.rotations(list(jm.source))  # (F, 15, 3, 3)
     times["euler->matrix"] = time.perf_counter() - t
     t = time.perf_counter()
-    resample = _resampler()
-    R = resample(R, motion.fps, 20.0, method="interp") if resample else _linear_resample(R, motion.fps, 20.0)
-    times["resample" if resample else "resample (linear stand-in)"] = time.perf_counter() - t
+    R = resample_rotations(R, motion.fps, 20.0, method="interp")  # (F', 15, 3, 3)
+    times["resample+project"] = time.perf_counter() - t
     t = time.perf_counter()
-    x = R.reshape(R.shape[0], -1)  # (F', 135)
-    x = (x - x.mean(axis=0)) / np.maximum(x.std(axis=0), 0.01)
+    x = features_from_rotations(R).astype(np.float64)  # (F', 135)
+    z = Standardiser.fit(x, "released").apply(x)
     times["standardise"] = time.perf_counter() - t
-    return x
+    return z
 
 
 def _vm_kb(field: str) -> int:
@@ -160,8 +144,6 @@ def _vm_kb(field: str) -> int:
 
 def measure(kind: str, path: Path) -> dict:
     import pyarrow.csv  # noqa: F401  (imported before the baseline so it is not counted as work)
-    import scipy.interpolate  # noqa: F401
-    _resampler()  # its imports (scipy.signal: seconds when cold) are not ingest work
     base_rss = _vm_kb("VmHWM") / 1024
     steps: dict[str, float] = {}
     c0 = time.process_time()

@@ -1,12 +1,16 @@
 """Does re-seeding dead codes (and starting the codebook on encoder outputs) help the VQ-VAE?
-Trains each quantizer with and without reseeding, for each codebook start, at the paper's sizes (hidden 200, latent 400, codebook 512, chunk 20, batch 128) on a synthetic stream of
-40-D "DAE codes" and prints PPL_VQ and reconstruction figures.
+
+Trains each quantizer with and without reseeding, for each codebook start, at the paper's sizes
+(hidden 200, latent 400, codebook 512, chunk 20) on a synthetic stream of 40-D "DAE codes" and
+prints PPL_VQ (training-set token perplexity) and validation reconstruction figures: val_recon
+decodes the quantised latent, token_recon decodes the token's code vector alone (as generation
+does); the ratios divide them by the MSE of predicting the mean training chunk.
 
 The stream concatenates motion primitives drawn from a fixed library (smooth low-rank
 trajectories, varied in duration and amplitude, with rests between them and frame noise), so
 chunks have real structure but no fixed cluster count. No real Trinity motion is available here.
 
-    python bench/vqvae_dead_codes.py --frames 30000 --epochs 10 --stride 10
+    PYTHONPATH=. python bench/vqvae_dead_codes.py --frames 30000 --epochs 10 --stride 10
 """
 from __future__ import annotations
 
@@ -50,6 +54,7 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=10, help="chunk stride (the paper: 10 frames)")
     ap.add_argument("--quantizers", default="soft,hard")
     ap.add_argument("--inits", default="data,uniform", help="codebook_init values to try")
+    ap.add_argument("--batch-size", type=int, default=128)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
@@ -66,12 +71,13 @@ def main() -> None:
     for quantizer, init, reseed in runs:
         config = VQVAEConfig(quantizer=quantizer, codebook_init=init, reseed_dead_codes=reseed)
         start = time.perf_counter()
-        _, _, m = train_vqvae(train, val, config, epochs=args.epochs, batch_size=128, lr=1e-3,
-                              patience=None, seed=args.seed)
+        _, _, m = train_vqvae(train, val, config, epochs=args.epochs, batch_size=args.batch_size,
+                              lr=1e-3, patience=None, seed=args.seed)
         print(f"{quantizer:9} {init:7} {str(reseed):6} {m['ppl_vq']:7.1f} {m['codes_used']:10d} "
               f"{m['val_recon_mse']:9.4f} {m['val_token_recon_mse']:11.4f} {m['ratio']:5.3f} "
               f"{m['token_ratio']:11.3f} {m['reseeded_total']:8d} {time.perf_counter() - start:5.0f}s",
               flush=True)
+
 
 if __name__ == "__main__":
     main()

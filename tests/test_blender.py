@@ -6,7 +6,6 @@ files we write mean what we think (rotation orders, intrinsic composition, offse
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from g2v.motion.bvh import Joint, Skeleton, read_bvh, write_bvh
 from g2v.motion.kinematics import forward_kinematics

@@ -169,6 +169,8 @@ def test_outputs_written(faked):
     doc = json.loads((out / "metrics.json").read_text())
     assert set(doc["metrics"]) == set(faked["metrics"]["system"])
     assert doc["planted"]["ground_truth"]["n_events"] > 0
+    # Tokens recomputed from the truth's rotations match the chunk stage's (float rounding aside).
+    assert doc["info"]["truth_token_agreement"] >= 0.9
     hist = pd.read_parquet(out / "histograms.parquet")
     assert set(hist["kind"]) == {"velocity", "acceleration"}
     assert len(hist[(hist["system"] == "ground_truth") & (hist["kind"] == "velocity")]) == 59
@@ -193,6 +195,28 @@ def test_missing_test_clip_is_named(faked, tmp_path):
                           out=out, runtime=ctx.runtime)
     with pytest.raises(ValueError, match=rf"baseline_bt .*{clips[1]}"):
         evaluate.run(broken)
+
+
+def test_real_corpus_without_relation_and_finer_bins(faked, tmp_path):
+    """Without relation.json (any real corpus) there is no planted rate; bins of 0.5 give 118 bins."""
+    import shutil
+    ctx = faked["ctx"]
+    ingest = tmp_path / "ingest"
+    shutil.copytree(ctx.input("ingest"), ingest, ignore=shutil.ignore_patterns("relation.json", "demo_corpus"))
+    out = tmp_path / "out"
+    out.mkdir()
+    params = {**ctx.params, "evaluate": {**ctx.params["evaluate"], "hist_bin_width": 0.5, "video": False}}
+    run = StageContext(stage="evaluate", key="x", params=params, inputs={**ctx.inputs, "ingest": ingest}, out=out,
+                       runtime=ctx.runtime)
+    evaluate.run(run)
+    m = pd.read_parquet(out / "metrics.parquet")
+    assert "planted_rate" not in set(m["metric"])
+    assert set(faked["metrics"]["metric"]) - set(m["metric"]) == {"planted_rate"}
+    hist = pd.read_parquet(out / "histograms.parquet")
+    assert len(hist[(hist["system"] == "ground_truth") & (hist["kind"] == "acceleration")]) == 118
+    report = (out / "report.md").read_text()
+    assert "Planted" not in report and "video" not in report.lower()
+    assert not any(out.glob("video.*"))
 
 
 def test_fgd_extractor_artifact(built_store):
@@ -236,8 +260,13 @@ def test_hist_bin_width_reruns_only_evaluate(built_store, store_copy):
     _evaluate_artifact(built_store)
     from g2v.engine.plan import status
     from g2v.engine.session import open_plan
-    rows = status(open_plan(TINY, ["evaluate.hist_bin_width=0.5"], store_copy))
-    stale = [r["stage"] for r in rows if not r["up_to_date"]]
-    assert stale == ["evaluate"]
-    reasons = next(r["reasons"] for r in rows if r["stage"] == "evaluate")
-    assert any("evaluate.hist_bin_width" in r for r in reasons)
+    base = open_plan(TINY, [], store_copy)
+    changed = open_plan(TINY, ["evaluate.hist_bin_width=0.5"], store_copy)
+    assert [s for s in base.order if base.key(s) != changed.key(s)] == ["evaluate"]
+    # Against what the store holds: evaluate becomes stale, for that param. (Compared with the unchanged plan's
+    # status, so that code edited since the store was built does not count.)
+    stale_base = {r["stage"] for r in status(base) if not r["up_to_date"]}
+    rows = {r["stage"]: r for r in status(changed)}
+    stale = {s for s, r in rows.items() if not r["up_to_date"]}
+    assert "evaluate" in stale and stale - stale_base <= {"evaluate"}
+    assert any("evaluate.hist_bin_width: 1.0 -> 0.5" in r for r in rows["evaluate"]["reasons"])

@@ -99,7 +99,7 @@ def test_second_invocation_runs_nothing_and_list_shows_all_done(lab):
                 for s in ("ingest", "preprocess", "dae", "encode", "vqvae") for a in artifacts(lab.store, s)}
     rc, out = experiment(lab, "seeds", "--grid", "dae.seed=0,1", "--grid", "vqvae.seed=0,1")
     assert rc == 0, out
-    assert ran_counts(out) == [0, 0, 0, 0] and all("done earlier" in line for line in point_lines(out))
+    assert ran_counts(out) == [0, 0, 0, 0] and all("already in the store" in line for line in point_lines(out))
     rc, out = experiment(lab, "seeds")  # by name alone: the stored definition
     assert rc == 0 and ran_counts(out) == [0, 0, 0, 0]
     after = {(s, a): json.loads((lab.store / s / a / "manifest.json").read_text())["finished"]
@@ -199,7 +199,7 @@ def test_an_interrupted_experiment_resumes_where_it_stopped(lab, monkeypatch):
     assert "1 of 2 points done" in out
     monkeypatch.setattr(runner, "execute", real)
     rc, out = experiment(lab, "resume", "--grid", "vqvae.seed=2,3")
-    assert rc == 0 and ran_counts(out) == [0, 1] and "done earlier" in point_lines(out)[0]
+    assert rc == 0 and ran_counts(out) == [0, 1] and "already in the store" in point_lines(out)[0]
     assert [p["status"] for p in record(lab, "resume")["points"]] == ["done", "done"]
 
 
@@ -286,6 +286,7 @@ def test_markdown_bolds_known_best_cells_ties_included_and_shows_spread():
 
 
 # --- parallel points through Prefect ----------------------------------------------------------------------
+@pytest.mark.slow
 def test_workers_give_the_same_results_as_sequential_and_share_a_stage_once(lab, prefect_env, tmp_path):
     store = tmp_path / "artifacts"
     for stage in ("ingest", "preprocess"):  # upstream of the grid: copied so the children start at the DAE
@@ -301,10 +302,12 @@ def test_workers_give_the_same_results_as_sequential_and_share_a_stage_once(lab,
     rec = json.loads((tmp_path / "e" / "par" / "experiment.json").read_text())
     dae = [s["status"] for p in rec["points"] for s in p["stages"] if s["stage"] == "dae"]
     assert sorted(dae) == ["cached", "ran"]
+    # The same points one after another in this process (the seeds grid already computed them in lab's store).
+    rc, _ = experiment(lab, "par-seq", "--grid", "vqvae.seed=0,1")
+    seq_rec = record(lab, "par-seq")
+    assert rc == 0 and [p["keys"] for p in rec["points"]] == [p["keys"] for p in seq_rec["points"]]
     par = pd.read_parquet(tmp_path / "e" / "par" / "results.parquet")
-    seq = pd.read_parquet(lab.root / "seeds" / "results.parquet")
-    seq = seq[seq["dae.seed"] == 0].reset_index(drop=True)
-    metrics = [c for c in seq.columns if c.startswith("vqvae/")]
-    assert par["vqvae.seed"].tolist() == seq["vqvae.seed"].tolist() == [0, 1]
-    for c in metrics:
+    seq = pd.read_parquet(lab.root / "par-seq" / "results.parquet")
+    assert list(par.columns) == list(seq.columns) and par["vqvae.seed"].tolist() == [0, 1]
+    for c in [c for c in seq.columns if c.startswith("vqvae/")]:
         assert par[c].tolist() == pytest.approx(seq[c].tolist(), rel=1e-6), c

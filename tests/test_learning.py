@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from dataclasses import dataclass
 from importlib.util import find_spec
 from pathlib import Path
 
@@ -52,23 +53,27 @@ def _run(store: Path, overrides: list[str], until: str):
     return {r.stage: r for r in run_stages(open_plan(TINY, LEARN + overrides, store, until=until))}
 
 
+@dataclass
+class Built:
+    root: Path
+    artifacts: dict[str, Path]   # stage -> its artifact directory
+
+
 @pytest.fixture(scope="module")
-def store(tmp_path_factory) -> Path:
+def store(tmp_path_factory) -> Built:
     root = tmp_path_factory.mktemp("learning") / "artifacts"
-    _run(root, [], "generate")
-    return root
+    return Built(root, {s: r.path for s, r in _run(root, [], "generate").items()})
 
 
-def _artifact(store: Path, stage: str) -> Path:
-    plan = open_plan(TINY, LEARN, store, until=stage)
-    return plan.store.path(stage, plan.key(stage))
+def _artifact(store: Built, stage: str) -> Path:
+    return store.artifacts[stage]
 
 
-def _metrics(store: Path, stage: str) -> dict:
+def _metrics(store: Built, stage: str) -> dict:
     return read_manifest(_artifact(store, stage))["metrics"]
 
 
-def _relation(store: Path) -> dict:
+def _relation(store: Built) -> dict:
     return json.loads((_artifact(store, "ingest") / "relation.json").read_text())
 
 
@@ -78,7 +83,7 @@ def _event_chunk(start: float, fps: float, n: int) -> int:
     return int(round(j))
 
 
-def _gesture_tokens(store: Path) -> tuple[dict[str, list[int]], dict[str, int]]:
+def _gesture_tokens(store: Built) -> tuple[dict[str, list[int]], dict[str, int]]:
     """gesture -> tokens of the training chunks that start at its planted onsets, and its majority token."""
     relation = _relation(store)
     chunks = pd.read_parquet(_artifact(store, "chunk") / "chunks.parquet")
@@ -132,7 +137,7 @@ def test_translator_beats_the_majority_token(store):
     assert m["val_token_acc"] > m["majority_acc"] + 0.1
 
 
-def _generated_sequences(store: Path) -> dict[str, dict[int, int]]:
+def _generated_sequences(store: Built) -> dict[str, dict[int, int]]:
     """clip -> chunk index -> generated token, from generate's tokens.parquet."""
     rows = pd.read_parquet(_artifact(store, "generate") / "tokens.parquet")
     out: dict[str, dict[int, int]] = {}
@@ -194,7 +199,7 @@ def test_generated_bvh_imports_in_blender(store):
                                      ["vqvae.quantizer=none"], ["dae.enabled=false"]],
                          ids=["soft", "hard", "none", "no-dae"])
 def test_variants_train_and_tokenise(store, variant):
-    results = _run(store, FAST_VQ + variant, "chunk")
+    results = _run(store.root, FAST_VQ + variant, "chunk")
     assert results["vqvae"].status == "ran" and results["chunk"].status == "ran"
     upstream = ["ingest", "preprocess"] + ([] if "dae.enabled=false" in variant else ["dae", "encode"])
     assert all(results[s].status == "cached" for s in upstream), {s: results[s].status for s in upstream}
@@ -209,8 +214,8 @@ def test_variants_train_and_tokenise(store, variant):
 
 
 def test_codebook_size_change_keeps_the_upstream_cached(store):
-    before = open_plan(TINY, LEARN, store)
-    after = open_plan(TINY, LEARN + ["vqvae.codebook_size=32"], store)
+    before = open_plan(TINY, LEARN, store.root)
+    after = open_plan(TINY, LEARN + ["vqvae.codebook_size=32"], store.root)
     for s in ("ingest", "preprocess", "dae", "encode"):
         assert after.key(s) == before.key(s) and after.store.is_complete(s, after.key(s)), s
     for s in ("vqvae", "chunk", "translator", "generate"):
@@ -222,7 +227,7 @@ def test_codebook_size_change_keeps_the_upstream_cached(store):
 def test_baseline_bt_is_trained(store):
     if find_spec("g2v.stages.baseline_bt") is None:
         pytest.skip("the baseline_bt stage is not implemented yet")
-    result = _run(store, ["baseline_bt.epochs=6", "baseline_bt.patience=6"], "baseline_bt")["baseline_bt"]
+    result = _run(store.root, ["baseline_bt.epochs=6", "baseline_bt.patience=6"], "baseline_bt")["baseline_bt"]
     manifest = read_manifest(result.path)
     curve = pd.DataFrame(manifest["tables"].get("curve") or pd.read_parquet(result.path / "curve.parquet"))
     print(f"\nBT train loss {curve['train_loss'].iloc[0]:.4f} -> {curve['train_loss'].iloc[-1]:.4f} over "

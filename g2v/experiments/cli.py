@@ -8,8 +8,9 @@
 The points come from --grid (NAME is then only a name), else from the preset called NAME, else from
 <root>/NAME/experiment.json (running NAME again with no --grid, --set, --params or --until). Without
 --workers the points run one after another in this process and Prefect is not started; --workers N runs them
-N at a time through the Prefect flow "experiment". Exit status: 0 when every point is done, 1 when some point
-failed (the others still ran), 2 for a bad grid or param (one line).
+N at a time through the Prefect flow "experiment" (not started either when every point is done). Exit status:
+0 when every point is done, 1 when some point failed (the others still ran), 2 for a bad grid or param (one
+line), 130 when interrupted (rerun the same command to resume).
 """
 from __future__ import annotations
 

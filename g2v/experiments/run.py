@@ -12,13 +12,13 @@ the distinct artifacts and this invocation's wall time.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -35,7 +35,7 @@ from g2v.experiments.worker import ERROR_PREFIX, STAGE_PREFIX
 Printer = Callable[[str], None]
 
 
-@dataclass
+@dataclasses.dataclass
 class PlannedPoint:
     index: int
     point: Point
@@ -55,14 +55,14 @@ class PlannedPoint:
         return {n: sp.key for n, sp in self.plan.stages.items()}
 
 
-@dataclass
+@dataclasses.dataclass
 class PointOutcome:
     status: str               # done | failed | pending (interrupted)
     ran: int = 0
     cached: int = 0
     seconds: float = 0.0
     error: str | None = None
-    stages: list[dict] = field(default_factory=list)
+    stages: list[dict] = dataclasses.field(default_factory=list)
 
 
 def plan_points(definition: Definition, store: Store) -> list[PlannedPoint]:
@@ -96,6 +96,12 @@ def replan(pp: PlannedPoint) -> None:
     pp.plan = build_plan(pp.params, pp.plan.store, until=pp.until)
 
 
+def with_keys(plan: Plan, keys: dict[str, str]) -> Plan:
+    """The plan under the keys a child process ran it with (it planned the point itself)."""
+    stages = {n: dataclasses.replace(sp, key=keys.get(n, sp.key)) for n, sp in plan.stages.items()}
+    return Plan(plan.params, plan.store, stages)
+
+
 def run_in_process(pp: PlannedPoint) -> PointOutcome:
     """The sequential path: run_stages in this process; a failed stage fails the point, not the experiment."""
     replan(pp)
@@ -103,18 +109,17 @@ def run_in_process(pp: PlannedPoint) -> PointOutcome:
     done: list[runner.StageResult] = []
     try:
         runner.run_stages(pp.plan, report=done.append)
-    except KeyboardInterrupt:
-        raise
-    except Exception as e:
+    except Exception as e:  # KeyboardInterrupt is not one: it stops the experiment
         return _outcome("failed", done, time.perf_counter() - t0, f"{type(e).__name__}: {e}")
     return _outcome("done", done, time.perf_counter() - t0)
 
 
 def _outcome(status: str, results: list[runner.StageResult], seconds: float, error: str | None = None
              ) -> PointOutcome:
-    stages = [{"stage": r.stage, "status": r.status, "seconds": round(r.seconds, 3)} for r in results]
-    return PointOutcome(status, sum(r.status == "ran" for r in results), sum(r.status == "cached" for r in results),
-                        seconds, error, stages)
+    stages = [{"stage": r.stage, "key": r.key, "status": r.status, "seconds": round(r.seconds, 3)}
+              for r in results]
+    ran = sum(r.status == "ran" for r in results)
+    return PointOutcome(status, ran, len(results) - ran, seconds, error, stages)
 
 
 def child_env(workers: int) -> dict[str, str]:
@@ -138,6 +143,7 @@ def run_in_child(pp: PlannedPoint, workers: int) -> PointOutcome:
     ran = sum(s["status"] == "ran" for s in stages)
     cached = sum(s["status"] == "cached" for s in stages)
     if proc.returncode == 0:
+        pp.plan = with_keys(pp.plan, {s["stage"]: s["key"] for s in stages})
         return PointOutcome("done", ran, cached, seconds, None, stages)
     errors = [line[len(ERROR_PREFIX):] for line in proc.stderr.splitlines() if line.startswith(ERROR_PREFIX)]
     error = errors[-1] if errors else (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
@@ -163,10 +169,10 @@ class ExperimentRun:
     def _point_entry(self, pp: PlannedPoint, old: dict | None) -> dict[str, Any]:
         entry = {"name": pp.point.name, "overrides": list(pp.point.overrides), "values": pp.values,
                  "keys": pp.keys, "status": "done" if is_done(pp.plan) else "pending", "error": None,
-                 "ran": 0, "cached": 0, "seconds": None}
+                 "ran": 0, "cached": 0, "seconds": None, "stages": []}
         if old is not None and old.get("keys") == entry["keys"]:
             # Same work as last time: keep its account (wall time, failure) unless the store says done now.
-            for k in ("ran", "cached", "seconds", "error"):
+            for k in ("ran", "cached", "seconds", "error", "stages"):
                 entry[k] = old.get(k, entry[k])
             if entry["status"] != "done" and old.get("status") == "failed":
                 entry["status"] = "failed"
@@ -206,7 +212,6 @@ class ExperimentRun:
         with self._lock:
             entry = self.record["points"][pp.index]
             self._ran_now += outcome.ran
-            replan(pp)  # the keys the point ran under (the child planned it afresh)
             entry.update(keys=pp.keys, status=outcome.status, error=outcome.error, ran=outcome.ran,
                          cached=outcome.cached, seconds=round(outcome.seconds, 3), stages=outcome.stages)
             self.save()
@@ -247,7 +252,7 @@ class ExperimentRun:
         todo = []
         for pp in self.points:
             if self.record["points"][pp.index]["status"] == "done":
-                self.out(self.point_line(pp, PointOutcome("done", 0, len(pp.plan.order)), "(done earlier)"))
+                self.out(self.point_line(pp, PointOutcome("done", 0, len(pp.plan.order)), "(already in the store)"))
             else:
                 todo.append(pp)
         try:

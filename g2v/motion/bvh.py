@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import mmap
 import os
 import re
 import tempfile
@@ -112,21 +113,26 @@ class Skeleton:
                 out[:, i, axes] = values[:, cols]
         return out
 
-    def local_rotations(self, values: np.ndarray, joints: list[str | int] | None = None) -> np.ndarray:
-        """(F, J, 3, 3) local rotation of each joint from the rotation channels; identity where it has none."""
+    def local_rotations(self, values: np.ndarray, joints: list[str | int | None] | None = None) -> np.ndarray:
+        """(F, J, 3, 3) local rotation of each joint from the rotation channels; identity where it has none.
+
+        `joints` defaults to all, in file order; a None entry stands for a joint the skeleton lacks (a
+        joint map's missing joint) and gets the identity too.
+        """
         values = np.asarray(values, dtype=np.float64)
-        idx = range(len(self.joints)) if joints is None else [self.index(j) for j in joints]
-        idx = list(idx)
+        idx = list(range(len(self.joints))) if joints is None else \
+            [None if j is None else self.index(j) for j in joints]
         out = np.empty((values.shape[0], len(idx), 3, 3))
         for k, i in enumerate(idx):
-            order = self.rotation_order(i)
-            cols = self.rotation_columns(i)
+            order = "" if i is None else self.rotation_order(i)
             if order in ORDERS:
-                out[:, k] = euler_to_matrix(values[:, cols], order)
+                euler_to_matrix(values[:, self.rotation_columns(i)], order, out=out[:, k])
+            elif not order:
+                out[:, k] = np.eye(3)
             else:
                 # One, two or repeated-axis rotation channels: compose elementary rotations in file order.
                 R = np.broadcast_to(np.eye(3), (values.shape[0], 3, 3)).copy()
-                for axis, col in zip(order, cols):
+                for axis, col in zip(order, self.rotation_columns(i)):
                     R = R @ _axis_rotation(values[:, col], axis)
                 out[:, k] = R
         return out
@@ -178,8 +184,8 @@ class Motion:
     def duration(self) -> float:
         return self.n_frames * self.frame_time
 
-    def rotations(self, joints: list[str] | None = None) -> np.ndarray:
-        """(F, J, 3, 3) local rotations of `joints` (default: all, in file order)."""
+    def rotations(self, joints: list[str | None] | None = None) -> np.ndarray:
+        """(F, J, 3, 3) local rotations of `joints` (default: all, in file order; None entries: identity)."""
         return self.skeleton.local_rotations(self.values, joints)
 
     def root_positions(self) -> np.ndarray:
@@ -201,10 +207,28 @@ def read_bvh(path: str | Path) -> Motion:
     """Read a BVH file; any malformation raises one InputError naming the file and line."""
     path = Path(path)
     try:
-        data = path.read_bytes()
+        data = _file_bytes(path)
     except OSError as e:
         raise InputError(path, f"cannot read BVH file: {e.strerror or e}") from None
     return _parse_bvh_bytes(data, str(path))
+
+
+# The parsers take either: both have find, slicing to bytes, len, and the buffer protocol.
+_Bytes = bytes | mmap.mmap
+
+
+def _file_bytes(path: Path) -> _Bytes:
+    """The file's contents, memory-mapped where the OS allows, else read.
+
+    Mapping skips copying the whole file into a fresh buffer first (about a tenth of the parse time for
+    a corpus file); the pages are the page cache's. A file truncated by another process while it is
+    being parsed would fault (SIGBUS) rather than raise: corpus files are not written while ingested.
+    """
+    with open(path, "rb") as f:
+        try:
+            return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        except (ValueError, OSError):  # empty files, pipes and other unmappable files
+            return f.read()
 
 
 def parse_bvh_text(text: str, path: str = "<string>") -> Motion:
@@ -215,13 +239,13 @@ def parse_bvh_text(text: str, path: str = "<string>") -> Motion:
 _MOTION_LINE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.MULTILINE)
 
 
-def _parse_bvh_bytes(data: bytes, path: str) -> Motion:
+def _parse_bvh_bytes(data: _Bytes, path: str) -> Motion:
     m = _MOTION_LINE.search(data)
     header_end = m.start() if m else len(data)
     header = data[:header_end].decode("utf-8", errors="replace")
     skeleton = _parse_hierarchy(header, path, motion_found=m is not None)
     assert m is not None  # _parse_hierarchy raised otherwise
-    motion_line = data.count(b"\n", 0, header_end) + 1
+    motion_line = data[:header_end].count(b"\n") + 1
     n_frames, frame_time, block_start, block_line = _parse_motion_header(data, m.end(), motion_line, path)
     values = _parse_values(data, block_start, block_line, n_frames, skeleton.n_channels, path)
     return Motion(skeleton=skeleton, frame_time=frame_time, values=values)
@@ -368,14 +392,14 @@ def _parse_hierarchy(header: str, path: str, motion_found: bool) -> Skeleton:
     return Skeleton(joints)
 
 
-def _line_at(data: bytes, start: int) -> tuple[str, int]:
+def _line_at(data: _Bytes, start: int) -> tuple[str, int]:
     """The text of the line starting at byte `start` and the offset just past its newline."""
     end = data.find(b"\n", start)
     end = len(data) if end < 0 else end
     return data[start:end].decode("utf-8", errors="replace").strip(), min(end + 1, len(data))
 
 
-def _parse_motion_header(data: bytes, after_motion: int, motion_line: int,
+def _parse_motion_header(data: _Bytes, after_motion: int, motion_line: int,
                          path: str) -> tuple[int, float, int, int]:
     pos = data.find(b"\n", after_motion)
     pos = len(data) if pos < 0 else pos + 1
@@ -414,7 +438,7 @@ _PIECE_BYTES = 4 << 20
 _WORKERS = 2
 
 
-def _parse_values(data: bytes, start: int, first_line: int, n_frames: int, n_channels: int,
+def _parse_values(data: _Bytes, start: int, first_line: int, n_frames: int, n_channels: int,
                   path: str) -> np.ndarray:
     values = _parse_values_fast(data, start, n_frames, n_channels)
     if values is not None:
@@ -431,7 +455,7 @@ def _normalise_whitespace(piece: bytes) -> bytes:
     return piece.strip(b" ")
 
 
-def _piece_bounds(data: bytes, start: int) -> list[tuple[int, int]]:
+def _piece_bounds(data: _Bytes, start: int) -> list[tuple[int, int]]:
     bounds = []
     pos = start
     while pos < len(data):
@@ -442,7 +466,7 @@ def _piece_bounds(data: bytes, start: int) -> list[tuple[int, int]]:
     return bounds
 
 
-def _parse_piece(data: bytes, pos: int, end: int, n_channels: int) -> np.ndarray | None:
+def _parse_piece(data: _Bytes, pos: int, end: int, n_channels: int) -> np.ndarray | None:
     """(rows, n_channels) finite values of data[pos:end], or None if the piece is not clean rows of them."""
     first_end = data.find(b"\n", pos, end)
     last = (end if first_end < 0 else first_end) - 1
@@ -461,7 +485,7 @@ def _parse_piece(data: bytes, pos: int, end: int, n_channels: int) -> np.ndarray
     return block if np.isfinite(block).all() else None
 
 
-def _parse_values_fast(data: bytes, start: int, n_frames: int, n_channels: int) -> np.ndarray | None:
+def _parse_values_fast(data: _Bytes, start: int, n_frames: int, n_channels: int) -> np.ndarray | None:
     """Values (F, C), or None where anything is off (the careful parse then decides and explains).
 
     pyarrow's reader is strict (every row must have the same number of fields, every field must convert),
@@ -519,7 +543,7 @@ def _read_piece(buf: memoryview, n_channels: int, pad: bool):
     return table.drop_columns(["_pad"]) if pad else table
 
 
-def _parse_values_careful(data: bytes, start: int, first_line: int, n_frames: int, n_channels: int,
+def _parse_values_careful(data: _Bytes, start: int, first_line: int, n_frames: int, n_channels: int,
                           path: str) -> np.ndarray:
     """Line by line: returns the values if the block is valid after all, else raises the first problem.
 

@@ -6,23 +6,29 @@ Two methods:
   59.94 fps clip lands on the transcript's clock. When downsampling, the matrix entries are first
   low-passed (linear-phase Kaiser-windowed sinc: gain within about 0.1% of one up to 0.6 x the
   target Nyquist, about 0.1% at most from the target Nyquist up) so that jitter above the new
-  Nyquist does not fold back into the band the jerk and acceleration metrics measure. They are then
-  read off a cubic spline through the source frames (not-a-knot ends) and, for rotations, projected
-  back onto SO(3). A spline rather than linear interpolation because linear interpolation smooths
-  a frame in proportion to how far it falls between source frames: at 30 -> 20 fps every other
-  output frame would be averaged and the rest not, a 10 Hz pattern in jerk; when upsampling it puts
-  a kink at every source frame. Target times past the last source frame hold the last frame.
+  Nyquist does not fold back into the band the jerk and acceleration metrics measure. The filtered
+  signal is then read off at the target times by 10-point Lagrange interpolation over the source
+  frames and, for rotations, projected back onto SO(3). The interpolant passes through the source
+  frames and is exact for polynomials up to degree 9; on a sinusoid at 0.2 x the source rate (the
+  passband edge of a 30 fps source) it is within 0.14% at every phase, at 0.1 x (a 60 fps
+  source's) within 2e-6. Not linear interpolation: that smooths a frame in proportion to how far it
+  falls between source frames, so at 30 -> 20 fps every other output frame would be averaged and
+  the rest not, a 10 Hz pattern in jerk; when upsampling it puts a kink at every source frame.
+  Target times past the last source frame hold the last frame.
 - ``"nth"`` keeps every n-th frame, n = round(src_fps / dst_fps), as the released Gesture2Vec code
   does; it is here to reproduce published numbers. It drifts: 59.94 / 3 = 19.98 fps, 0.6 s (12
   frames) behind the transcript after 10 minutes, and it aliases jitter.
+
+Filter and interpolant are both linear, so each target frame is one weighted sum of nearby source
+frames (the interpolation weights convolved with the filter taps): only the target frames are ever
+computed, as small dense matrix products, instead of filtering every source frame first.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from scipy import ndimage, signal
-from scipy.interpolate import make_interp_spline
+from scipy import signal
 
 from g2v.errors import ParamError
 from g2v.motion.rotations import project_to_so3
@@ -60,22 +66,8 @@ def lowpass_kernel(src_fps: float, dst_fps: float) -> np.ndarray:
     width = (_STOPBAND_EDGE - _PASSBAND_EDGE) * nyquist
     cutoff = 0.5 * (_STOPBAND_EDGE + _PASSBAND_EDGE) * nyquist
     n_taps, beta = signal.kaiserord(_STOPBAND_ATTENUATION_DB, width / (src_fps / 2.0))
-    n_taps |= 1  # odd length: the delay is a whole number of frames, removed exactly below
+    n_taps |= 1  # odd length: symmetric about a frame, so the filter delays nothing
     return signal.firwin(n_taps, cutoff, window=("kaiser", beta), fs=src_fps)
-
-
-def lowpass_frames(x: np.ndarray, taps: np.ndarray) -> np.ndarray:
-    """Zero-phase FIR filtering along axis 0 of (F, D) with odd-symmetric edge extension.
-
-    The odd extension (2 x[0] - x[i]) keeps a straight-line trend straight through the edge, so a
-    clip that starts or ends mid-movement is not pulled toward a standstill.
-    """
-    half = len(taps) // 2
-    if x.shape[0] < 2 or half == 0:
-        return x.copy()
-    padded = _pad_odd(x, half)                                       # (F + 2 half, D)
-    # The taps are symmetric, so correlation is convolution; the padding is cut off again.
-    return ndimage.correlate1d(padded, taps, axis=0, mode="constant")[half:-half]  # (F, D)
 
 
 def resample_rotations(R: np.ndarray, src_fps: float, dst_fps: float,
@@ -109,27 +101,75 @@ def _resample_frames(x: np.ndarray, src_fps: float, dst_fps: float, method: str)
         return x.copy()
 
     n_src = x.shape[0]
-    flat = x.reshape(n_src, -1).astype(np.float64)                   # (F, D)
-    if dst_fps < src_fps:
-        flat = lowpass_frames(flat, lowpass_kernel(src_fps, dst_fps))
-
     n_dst = target_frame_count(n_src, src_fps, dst_fps)
     if n_dst < 1:
         raise ValueError(f"a {n_src}-frame clip at {src_fps} fps is shorter than one frame at {dst_fps} fps")
+    flat = x.reshape(n_src, -1)                                        # (F, D)
+    taps = lowpass_kernel(src_fps, dst_fps) if dst_fps < src_fps else np.ones(1)
     # Position of each target time on the source frame grid, held at the last source frame.
-    u = np.minimum(np.arange(n_dst) * (src_fps / dst_fps), n_src - 1)  # (F',)
-    if n_src == 1:
-        out = np.repeat(flat, n_dst, axis=0)
-    else:
-        # make_interp_spline's cubic is the not-a-knot spline, built several times faster than CubicSpline's.
-        out = make_interp_spline(np.arange(n_src), flat, k=min(3, n_src - 1), axis=0)(u)  # (F', D)
+    u = np.minimum(np.arange(n_dst) * src_fps / dst_fps, n_src - 1)   # (F',)
+    first, weights = _frame_weights(u, taps)                          # (F',), (F', W)
+    pad = len(taps) // 2 + _LAGRANGE_POINTS // 2  # the farthest any weight reaches past an end
+    padded = _pad_odd(flat.astype(np.float64, copy=False), pad)       # (F + 2 pad, D)
+    out = _apply_weights(padded, first + pad, weights)                # (F', D)
     return out.reshape((n_dst,) + x.shape[1:])
+
+
+# Interpolation points: an even number, half on each side of the target time.
+_LAGRANGE_POINTS = 10
+# Target frames per matrix product. Each block reads the source span its frames need; a bigger block
+# wastes more multiplications on zeros, a smaller one pays more per-call overhead.
+_BLOCK = 16
+
+
+def _lagrange_weights(t: np.ndarray) -> np.ndarray:
+    """Weights (n, P) of the P-point Lagrange interpolant at fractional positions t in [0, 1) (n,).
+
+    Node m sits at offset m - (P/2 - 1) from the frame before t. At t = 0 the weights are exactly one
+    at that frame and zero elsewhere, so source frames come through unchanged.
+    """
+    nodes = np.arange(_LAGRANGE_POINTS) - (_LAGRANGE_POINTS // 2 - 1)
+    w = np.ones((t.shape[0], _LAGRANGE_POINTS))
+    for m, node in enumerate(nodes):
+        others = nodes[nodes != node]
+        w[:, m] = np.prod(t[:, None] - others, axis=1) / np.prod(node - others)
+    return w
+
+
+def _frame_weights(u: np.ndarray, taps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For target positions u on the source grid: the first source frame each one reads, and the weights.
+
+    Returns first (n,) (may be negative or past the end: the edge extension supplies those frames) and
+    weights (n, P + len(taps) - 1), the Lagrange weights over the filtered frames convolved with the taps.
+    """
+    base = np.floor(u).astype(np.int64)
+    lagrange = _lagrange_weights(u - base)                              # (n, P)
+    weights = np.zeros((u.shape[0], _LAGRANGE_POINTS + len(taps) - 1))
+    for m in range(_LAGRANGE_POINTS):
+        weights[:, m:m + len(taps)] += lagrange[:, m, None] * taps
+    first = base - (_LAGRANGE_POINTS // 2 - 1) - len(taps) // 2
+    return first, weights
+
+
+def _apply_weights(x: np.ndarray, first: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """out[k] = sum_i weights[k, i] x[first[k] + i] for (F, D) x, as one dense product per block of k."""
+    n, width = weights.shape
+    out = np.empty((n, x.shape[1]))
+    for k0 in range(0, n, _BLOCK):
+        k1 = min(k0 + _BLOCK, n)
+        lo, hi = first[k0], first[k1 - 1] + width
+        block = np.zeros((k1 - k0, hi - lo))                           # (b, span)
+        block[np.arange(k1 - k0)[:, None], (first[k0:k1] - lo)[:, None] + np.arange(width)] = weights[k0:k1]
+        np.matmul(block, x[lo:hi], out=out[k0:k1])                     # (b, D)
+    return out
 
 
 def _pad_odd(x: np.ndarray, half: int) -> np.ndarray:
     """Extend (F, D) by `half` frames at each end, point-reflected through the edge frames.
 
-    Repeats the reflection when the clip is shorter than the kernel, as np.pad does.
+    The odd extension (2 x[0] - x[i]) keeps a straight-line trend straight through the edge, so a
+    clip that starts or ends mid-movement is not pulled toward a standstill. Repeats the reflection
+    when the clip is shorter than the extension, as np.pad does.
     """
     return np.pad(x, ((half, half), (0, 0)), mode="reflect", reflect_type="odd")
 

@@ -38,21 +38,32 @@ def _float_array(x: np.ndarray) -> np.ndarray:
     return x if x.dtype in (np.float32, np.float64) else x.astype(np.float64)
 
 
-def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
-    """Euler angles (..., 3) in degrees, in `order`'s axis order -> rotation matrices (..., 3, 3)."""
+def euler_to_matrix(angles: np.ndarray, order: str, out: np.ndarray | None = None) -> np.ndarray:
+    """Euler angles (..., 3) in degrees, in `order`'s axis order -> rotation matrices (..., 3, 3).
+
+    `out`, if given, receives the matrices and is returned: an array of shape (..., 3, 3) whose leading
+    axes flatten without a copy, e.g. one joint's slice R[:, j] of an (F, J, 3, 3) array, so that
+    filling a many-joint array does not go through a temporary per joint.
+    """
     angles = _float_array(angles)
     if angles.shape[-1:] != (3,):
         raise ValueError(f"euler_to_matrix expects (..., 3) angles, got shape {angles.shape}")
     perm, s = _perm_and_sign(order)
     lead = angles.shape[:-1]
     flat = angles.reshape(-1, 3)
-    out = np.empty((flat.shape[0], 3, 3), dtype=angles.dtype)
+    if out is None:
+        out = np.empty(lead + (3, 3), dtype=angles.dtype)
+    elif out.shape != lead + (3, 3):
+        raise ValueError(f"out must have shape {lead + (3, 3)}, got {out.shape}")
+    target = out.reshape(-1, 3, 3)
+    if not np.may_share_memory(target, out):
+        raise ValueError("out's leading axes must flatten without a copy")
     # Chunks keep the temporaries in cache and let them be reused: fresh memory is expensive to touch,
     # so millions of rotations cost little more than writing the output.
     for start in range(0, flat.shape[0], _CHUNK):
         stop = min(start + _CHUNK, flat.shape[0])
-        _euler_to_matrix_into(flat[start:stop], perm, s, out[start:stop])
-    return out.reshape(lead + (3, 3))
+        _euler_to_matrix_into(flat[start:stop], perm, s, target[start:stop])
+    return out
 
 
 _CHUNK = 1 << 12
@@ -88,7 +99,7 @@ def _euler_to_matrix_into(angles: np.ndarray, perm: tuple[int, int, int], s: flo
     np.multiply(sa, cc, out=e[2, 1])
     e[2, 1] += np.multiply(ca, sb_sc, out=tmp)
     np.multiply(ca, cb, out=e[2, 2])
-    out.reshape(-1, 9)[:] = buf.T
+    out[:] = buf.T.reshape(-1, 3, 3)
 
 
 def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
@@ -174,7 +185,7 @@ def project_to_so3(M: np.ndarray) -> np.ndarray:
     failed = []
     for start in range(0, flat.shape[0], _POLAR_CHUNK):
         stop = min(start + _POLAR_CHUNK, flat.shape[0])
-        x = flat[start:stop].T.astype(np.float64)  # (9, n): entry rows, contiguous
+        x = np.ascontiguousarray(flat[start:stop].T, dtype=np.float64)  # (9, n): entry rows
         ok = _polar_newton(x)
         out[start:stop] = x.T
         failed.append(np.flatnonzero(~ok) + start)
@@ -189,7 +200,7 @@ _POLAR_CHUNK = 1 << 13
 _POLAR_MAX_STEPS = 12
 # Newton's polar iteration converges quadratically: once a step moves a matrix by less than this
 # (Frobenius norm), its remaining error is below about the square of it, i.e. at rounding level.
-_POLAR_STEP_TOL = 1e-9
+_POLAR_STEP_TOL = 1e-7
 # Above this step size the iterate is still far from orthogonal and Frobenius-norm scaling of the
 # step (Higham's) speeds it up; near convergence the scale is ~1 and is left out.
 _POLAR_SCALE_ABOVE = 1e-2
@@ -199,50 +210,66 @@ def _polar_newton(x: np.ndarray) -> np.ndarray:
     """Replace the (9, n) entry rows x (row 3*r + c holds X[r, c]) by their orthogonal polar factors.
 
     Returns a mask (n,) of the matrices that converged and had det > 0; the others are to be redone.
+    Works in place on preallocated rows: at a few thousand matrices per call, temporaries would cost
+    more than the arithmetic.
     """
-    a00, a01, a02, a10, a11, a12, a20, a21, a22 = x
-    cof = np.empty_like(x)
-    _cofactors(x, cof)
-    det = a00 * cof[0] + a01 * cof[1] + a02 * cof[2]
+    cof, old = np.empty_like(x), np.empty_like(x)
+    det, norm = np.empty_like(x[0]), np.empty_like(x[0])
+    _cofactors(x, cof, det, norm)
     proper = det > 0
     if not proper.any():
         return proper
-    step = np.full(x.shape[1], np.inf)
+    far = True
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for k in range(_POLAR_MAX_STEPS):
             if k:
-                _cofactors(x, cof)
-                det = a00 * cof[0] + a01 * cof[1] + a02 * cof[2]
-            if k == 0 or step[proper].max() > _POLAR_SCALE_ABOVE:
+                _cofactors(x, cof, det, norm)
+            old[:] = x
+            np.reciprocal(det, out=det)
+            if far:
                 # g = sqrt(|X^-1|_F / |X|_F) balances the largest and smallest singular values.
-                g = np.sqrt(np.sqrt((cof * cof).sum(axis=0)) / np.abs(det) / np.sqrt((x * x).sum(axis=0)))
-                g = np.where(np.isfinite(g) & (g > 0), g, 1.0)
-                new = (0.5 * g) * x
-                new += cof * (0.5 / (g * det))
+                g = _frobenius(cof, norm) * np.abs(det)
+                g /= _frobenius(x, norm)
+                np.sqrt(g, out=g)
+                g[~(np.isfinite(g) & (g > 0))] = 1.0
+                x *= 0.5 * g
+                det /= g
             else:
-                new = 0.5 * x
-                new += cof * (0.5 / det)
-            diff = new - x
-            step = np.sqrt((diff * diff).sum(axis=0))
-            x[:] = new
-            done = step < _POLAR_STEP_TOL
-            if done[proper].all():
+                x *= 0.5
+            det *= 0.5
+            cof *= det
+            x += cof  # (g X + X^-T / g) / 2, with X^-T = cofactors / det
+            np.subtract(x, old, out=old)
+            step = _frobenius(old, norm)
+            live = step[proper]
+            if (live < _POLAR_STEP_TOL).all():
                 break
-    return proper & done & np.isfinite(x).all(axis=0)
+            far = bool(live.max() > _POLAR_SCALE_ABOVE)
+    return proper & (step < _POLAR_STEP_TOL) & np.isfinite(x).all(axis=0)
 
 
-def _cofactors(x: np.ndarray, out: np.ndarray) -> None:
-    """Cofactor matrices of the (9, n) entry rows x into out (same layout): X^-T = cofactors / det."""
+def _frobenius(x: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Frobenius norm of each column of the (9, n) entry rows (a new array; `out` is scratch)."""
+    total = np.multiply(x[0], x[0])
+    for r in range(1, 9):
+        total += np.multiply(x[r], x[r], out=out)
+    return np.sqrt(total, out=total)
+
+
+def _cofactors(x: np.ndarray, out: np.ndarray, det: np.ndarray, scratch: np.ndarray) -> None:
+    """Cofactor matrices of the (9, n) entry rows x into out (same layout), determinants into det.
+
+    X^-T = cofactors / det.
+    """
     a00, a01, a02, a10, a11, a12, a20, a21, a22 = x
-    np.subtract(a11 * a22, a12 * a21, out=out[0])
-    np.subtract(a12 * a20, a10 * a22, out=out[1])
-    np.subtract(a10 * a21, a11 * a20, out=out[2])
-    np.subtract(a02 * a21, a01 * a22, out=out[3])
-    np.subtract(a00 * a22, a02 * a20, out=out[4])
-    np.subtract(a01 * a20, a00 * a21, out=out[5])
-    np.subtract(a01 * a12, a02 * a11, out=out[6])
-    np.subtract(a02 * a10, a00 * a12, out=out[7])
-    np.subtract(a00 * a11, a01 * a10, out=out[8])
+    for row, (p, q, r, s) in enumerate(((a11, a22, a12, a21), (a12, a20, a10, a22), (a10, a21, a11, a20),
+                                        (a02, a21, a01, a22), (a00, a22, a02, a20), (a01, a20, a00, a21),
+                                        (a01, a12, a02, a11), (a02, a10, a00, a12), (a00, a11, a01, a10))):
+        np.multiply(p, q, out=out[row])
+        out[row] -= np.multiply(r, s, out=scratch)
+    np.multiply(a00, out[0], out=det)
+    det += np.multiply(a01, out[1], out=scratch)
+    det += np.multiply(a02, out[2], out=scratch)
 
 
 def _project_svd(M: np.ndarray) -> np.ndarray:

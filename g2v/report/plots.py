@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import MaxNLocator, NullFormatter
 
 from g2v.report.style import GROUND_TRUTH, system_colour, system_label
 
@@ -114,7 +114,11 @@ def plot_codebook_usage(tokens: Mapping[str, np.ndarray], codebook_size: int, pa
     ax.set_ylabel("share of chunks")
     ax.set_title("Codebook usage on the test clips")
     ax.grid(alpha=0.25)
-    ax.legend(frameon=False, fontsize=8)
+    handles, labels = ax.get_legend_handles_labels()
+    # The reference's bars first in the legend, as in the plot (matplotlib lists lines before bars).
+    first = [i for i, h in enumerate(handles) if not hasattr(h, "get_xydata")]
+    order = first + [i for i in range(len(handles)) if i not in first]
+    ax.legend([handles[i] for i in order], [labels[i] for i in order], frameon=False, fontsize=8)
     return _save(fig, path)
 
 
@@ -161,6 +165,7 @@ def plot_training_curves(curves: Mapping[str, pd.DataFrame], path: Path, *, colu
             finite = both[np.isfinite(both)]
             if _positive(both) and finite.max() > 10 * finite.min():
                 ax.set_yscale("log")
+                ax.yaxis.set_minor_formatter(NullFormatter())  # labelled decades only: minor labels crowd
             best = int(np.nanargmin(val)) if s in _PREFERRED_PAIRS and np.isfinite(val).any() else None
             if best is not None:
                 ax.axvline(epoch[best], color="#999999", lw=0.8, ls="--")

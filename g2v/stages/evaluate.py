@@ -39,6 +39,7 @@ from g2v.metrics.kinematic import (acceleration_histogram, average_acceleration,
                                    histogram_edges, over_sequences, velocity_histogram)
 from g2v.metrics.tokens import diversity, mean_bleu4, perplexity, token_histogram
 from g2v.motion.canonical import canonical_positions, features_from_rotations
+from g2v.models.dae import DAE
 from g2v.models.latents import encode_frames, load_frame_codec
 from g2v.models.vqvae import VQVAE, VQVAEConfig
 from g2v.report.markdown import ReportInfo, report_markdown
@@ -68,7 +69,7 @@ class SystemData:
 
 @dataclass
 class TokenModels:
-    codec: object        # the DAE, or None when disabled
+    codec: DAE | None    # None when the DAE is disabled (the features are the latents)
     vqvae: VQVAE
     chunk_len: int
 
@@ -86,6 +87,11 @@ def load_systems(ctx, corpus: CorpusContext, clips: list[str]) -> dict[str, dict
         if missing:
             raise ValueError(f"evaluate: system {system} ({ctx.input(stage) / 'poses.parquet'}) has no motion "
                              f"for test clips {missing}")
+        for c in clips:
+            bad = ~np.isfinite(motions[c]).all(axis=(1, 2, 3))
+            if bad.any():
+                raise ValueError(f"evaluate: system {system}, clip {c}: rotations are not finite from frame "
+                                 f"{int(np.argmax(bad))} ({ctx.input(stage) / 'poses.parquet'})")
         systems[system] = {c: motions[c] for c in clips}
     return systems
 
@@ -107,7 +113,7 @@ def tokens_of(corpus: CorpusContext, models: TokenModels, motions: Mapping[str, 
         x = corpus.standardiser.apply(features_from_rotations(np.asarray(R, dtype=np.float64)))
         z = encode_frames(models.codec, x)                                # (F, D)
         m = len(z) // n
-        out[clip] = tokenize(models.vqvae, z[:m * n].reshape(m, n, -1))  # (m,)
+        out[clip] = tokenize(models.vqvae, z[:m * n].reshape(m, n, z.shape[1]))  # (m,)
     return out
 
 
@@ -133,16 +139,19 @@ def _hellinger_or_nan(p: np.ndarray, q: np.ndarray) -> float:
 
 
 def system_metrics(data: SystemData, truth: SystemData, *, fps: float, bin_width: float,
-                   max_values: Mapping[str, float], fgd_features: np.ndarray, truth_features: np.ndarray,
-                   codebook_size: int, relation: Mapping | None, clips: list[str]
+                   max_values: Mapping[str, float], truth_counts: Mapping[str, np.ndarray],
+                   fgd_features: np.ndarray, truth_features: np.ndarray, codebook_size: int,
+                   relation: Mapping | None, clips: list[str]
                    ) -> tuple[dict[str, tuple[float, float]], dict[str, np.ndarray], dict | None]:
-    """metric -> (value, std), the system's histograms, and its planted-gesture detail (None without one)."""
+    """metric -> (value, std), the system's histograms, and its planted-gesture detail (None without one).
+
+    truth_counts and truth_features: the ground truth's histograms and FGD features, computed once.
+    """
     nan = math.nan
     out: dict[str, tuple[float, float]] = {}
     out["jerk"] = over_sequences([average_jerk(data.positions[c], fps) for c in clips])
     out["acceleration"] = over_sequences([average_acceleration(data.positions[c], fps) for c in clips])
     counts, beyond = kinematic_histograms(data.positions, fps, bin_width, max_values)
-    truth_counts, _ = kinematic_histograms(truth.positions, fps, bin_width, max_values)
     for kind in KINDS:
         out[f"hellinger_{kind}"] = (_hellinger_or_nan(counts[kind], truth_counts[kind]), nan)
         out[f"{kind}_beyond_bins"] = (beyond[kind], nan)
@@ -263,12 +272,13 @@ def run(ctx) -> dict:
     stride = int(p["fgd_stride"])
     features = {s: extract_features(extractor, [d.positions[c] for c in clips], stride=stride)
                 for s, d in data.items()}
+    truth_counts, _ = kinematic_histograms(truth.positions, fps, bin_width, max_values)
     per_system, hists, planted = {}, {}, {}
     for s, d in data.items():
         per_system[s], hists[s], planted[s] = system_metrics(
-            d, truth, fps=fps, bin_width=bin_width, max_values=max_values, fgd_features=features[s],
-            truth_features=features[GROUND_TRUTH], codebook_size=models.codebook_size, relation=relation,
-            clips=clips)
+            d, truth, fps=fps, bin_width=bin_width, max_values=max_values, truth_counts=truth_counts,
+            fgd_features=features[s], truth_features=features[GROUND_TRUTH], codebook_size=models.codebook_size,
+            relation=relation, clips=clips)
         ctx.log(f"{s}: FGD {per_system[s]['fgd'][0]:.3f}, PPL {per_system[s]['ppl_mt'][0]:.1f}")
 
     metrics = metrics_frame(per_system)

@@ -20,7 +20,7 @@ import pandas as pd
 from g2v.motion.canonical import canonical_positions, features_from_rotations
 from g2v.motion.mirror import mirror_rotations
 from g2v.motion.resample import resample_rotations
-from g2v.motion.skeleton import CANONICAL_JOINTS, guess_joint_map, resolve_joint_map, select_rotations
+from g2v.motion.skeleton import CANONICAL_JOINTS, guess_joint_map, resolve_joint_map
 from g2v.motion.standardise import Standardiser
 from g2v.motion.table import read_motion_table, skeleton_from_dict
 from g2v.tables import write_vectors
@@ -55,7 +55,8 @@ def run(ctx) -> dict:
                 ctx.log(str(w.message))
             maps[c.skeleton] = (jm, skeleton)
         jm, _ = maps[c.skeleton]
-        R = select_rotations(motion.rotations(), skeleton.names, jm)           # (F_src, 15, 3, 3)
+        # Only the canonical joints are converted (15 of Trinity's 69); missing ones come back as identity.
+        R = motion.rotations(list(jm.source))                                 # (F_src, 15, 3, 3)
         R = resample_rotations(R, motion.fps, fps, method=p["resample"])       # (F, 15, 3, 3)
         variants = [(c.clip, False, R)]
         if p["mirror"] and c.split == "train":
