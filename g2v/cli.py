@@ -182,7 +182,7 @@ def cmd_generate(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from g2v.report.render import print_report
+    from g2v.report.tables import print_report
     plan = _open(args)
     link = plan.store.latest("evaluate")
     if not link.exists():

@@ -359,3 +359,39 @@ def test_missing_hierarchy_and_empty_file(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(InputError, match="cannot read"):
         read_bvh(tmp_path / "nope.bvh")
+
+
+def test_rotations_of_a_joint_map_equal_selecting_from_all_joints(cmu_path):
+    """What preprocess does (convert the mapped joints only) equals converting all and selecting."""
+    import warnings
+
+    from g2v.motion.skeleton import resolve_joint_map, select_rotations
+
+    motion = read_bvh(cmu_path)
+    names = motion.skeleton.names
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # CMU lacks Spine2/Spine3: missing joints are the point here
+        jm = resolve_joint_map(names, "cmu")
+    assert jm.missing
+    np.testing.assert_array_equal(motion.rotations(list(jm.source)),
+                                  select_rotations(motion.rotations(), names, jm))
+
+
+def test_rotations_none_is_identity_and_indices_work():
+    motion = parse_bvh_text(SMALL)
+    R = motion.rotations(["Head", None, 0])
+    every = motion.rotations()
+    np.testing.assert_array_equal(R[:, 0], every[:, 2])
+    np.testing.assert_array_equal(R[:, 1], np.broadcast_to(np.eye(3), (2, 3, 3)))
+    np.testing.assert_array_equal(R[:, 2], every[:, 0])
+    np.testing.assert_allclose(every[:, 2], euler_to_matrix(SMALL_VALUES[:, 9:12], "YZX"))
+
+
+def test_read_from_disk_maps_the_file_and_lets_it_go(tmp_path):
+    """The file is memory-mapped for reading; the values must not depend on the mapping afterwards."""
+    p = _write(tmp_path, SMALL.replace("\n", "\r\n"))
+    motion = read_bvh(p)
+    p.write_bytes(b"")  # the mapping is gone, so this cannot change or fault the values
+    np.testing.assert_array_equal(motion.values, SMALL_VALUES)
+    with pytest.raises(InputError, match="expecting HIERARCHY"):  # an empty file cannot be mapped: read
+        read_bvh(p)

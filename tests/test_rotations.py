@@ -138,3 +138,72 @@ def test_bad_inputs():
         euler_to_matrix(np.zeros((4, 2)), "ZXY")
     with pytest.raises(ValueError, match="shape"):
         matrix_to_euler(np.zeros((4, 3)), "ZXY")
+
+
+def _svd_reference(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation by SVD, written out here independently of the module."""
+    U, _, Vt = np.linalg.svd(M)
+    D = np.ones(M.shape[:-1])
+    D[..., 2] = np.sign(np.linalg.det(U @ Vt))
+    return (U * D[..., None, :]) @ Vt
+
+
+def test_project_to_so3_newton_agrees_with_svd_across_inputs():
+    rng = np.random.default_rng(11)
+    R = euler_to_matrix(_random_angles(3000, 12), "XYZ")
+    cases = [R + rng.normal(0, 1e-5, R.shape),                       # resampling / smoothing scale
+             R + rng.normal(0, 0.1, R.shape),                        # a poorly trained decoder
+             R @ (0.3 * np.eye(3) + rng.normal(0, 0.1, R.shape)),    # shrunk and sheared
+             rng.normal(size=R.shape)]                               # anything, about half reflections
+    for M in cases:
+        P = project_to_so3(M)
+        np.testing.assert_allclose(P, _svd_reference(M), atol=1e-12)
+        np.testing.assert_allclose(np.linalg.det(P), 1.0, atol=1e-12)
+
+
+def test_project_to_so3_fallbacks_land_in_the_right_places():
+    """Reflections and a singular matrix go to the SVD, across chunk boundaries; the rest stay in order."""
+    R = euler_to_matrix(_random_angles(20_000, 13), "ZXY")   # more than one chunk of matrices
+    M = R.copy()
+    flip = np.array([3, 8191, 8192, 8193, 19_999])
+    M[flip] = R[flip] * np.array([1.0, -1.0, 1.0])           # det -1: the polar factor is no rotation
+    M[5] = np.diag([1.0, 1.0, 0.0])                          # singular: the nearest rotation is I
+    M[6] = -np.eye(3)                                        # det -1, all singular values tied
+    P = project_to_so3(M)
+    np.testing.assert_allclose(P[5], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(P), 1.0, atol=1e-12)
+    keep = np.ones(len(M), dtype=bool)
+    keep[np.r_[flip, 5, 6]] = False
+    np.testing.assert_allclose(P[keep], R[keep], atol=1e-12)
+    np.testing.assert_allclose(P[flip], _svd_reference(M[flip]), atol=1e-12)
+
+
+def test_project_to_so3_redoes_what_newton_leaves_unconverged(monkeypatch):
+    import g2v.motion.rotations as rotations
+
+    rng = np.random.default_rng(14)
+    M = euler_to_matrix(_random_angles(50, 15), "YXZ") + rng.normal(0, 0.2, (50, 3, 3))
+    monkeypatch.setattr(rotations, "_POLAR_MAX_STEPS", 1)  # one step converges nothing
+    np.testing.assert_allclose(project_to_so3(M), _svd_reference(M), atol=1e-12)
+
+
+def test_project_to_so3_shapes_and_dtypes():
+    R = euler_to_matrix(_random_angles(24, 16), "ZYX").reshape(2, 4, 3, 3, 3)
+    assert project_to_so3(R).shape == R.shape
+    P32 = project_to_so3(R.astype(np.float32))
+    assert P32.dtype == np.float32
+    np.testing.assert_allclose(P32, R, atol=1e-6)
+    assert project_to_so3(np.zeros((0, 3, 3))).shape == (0, 3, 3)
+    with pytest.raises(ValueError, match="shape"):
+        project_to_so3(np.zeros((4, 3, 2)))
+
+
+def test_euler_to_matrix_into_a_joint_slice():
+    angles = _random_angles(300, 17)
+    out = np.full((300, 4, 3, 3), np.nan)
+    got = euler_to_matrix(angles, "ZXY", out=out[:, 2])
+    assert np.shares_memory(got, out)
+    np.testing.assert_array_equal(out[:, 2], euler_to_matrix(angles, "ZXY"))
+    assert np.isnan(out[:, [0, 1, 3]]).all()  # the other joints are untouched
+    with pytest.raises(ValueError, match="out must have shape"):
+        euler_to_matrix(angles, "ZXY", out=np.empty((299, 3, 3)))

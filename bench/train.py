@@ -1,0 +1,151 @@
+"""How fast the models train: the VQ-VAE training loop against a bare PyTorch loop, and the stage wall times.
+
+1. Chunks per second of g2v.train.vqvae.train_vqvae (what the vqvae stage calls, validation, early-stopping
+   bookkeeping and dead-code reseeding included) beside a bare loop over the same module, data, batch size and
+   optimiser (forward + loss + backward + step, nothing else), in the same process, alternating so that a
+   change in the machine's load hits both. Target: ratio >= 0.9.
+2. The wall time (manifest duration_s) of the dae, encode, vqvae and chunk stages on the demo corpus with the
+   default params (params.yaml), run with run_stages into a store (a temporary one unless --store).
+
+    python bench/train.py                       # both, default params
+    python bench/train.py --epochs 5 --repeat 3 --skip-stages
+    python bench/train.py --store /tmp/g2v-bench --set vqvae.epochs=10
+
+CPU seconds (this process, all threads) are printed beside wall seconds: on a shared machine the wall time
+says what a user waits, the CPU time what the work costs.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from g2v.engine.runner import run_stages  # noqa: E402
+from g2v.engine.session import open_plan  # noqa: E402
+from g2v.engine.store import read_manifest  # noqa: E402
+from g2v.models.vqvae import VQVAE, VQVAEConfig  # noqa: E402
+from g2v.stages.vqvae import clip_chunks  # noqa: E402
+from g2v.tables import read_vectors  # noqa: E402
+from g2v.train.common import iterate_minibatches, seed_everything  # noqa: E402
+from g2v.train.vqvae import train_vqvae  # noqa: E402
+
+TIMED_STAGES = ("dae", "encode", "vqvae", "chunk")
+
+
+def run_pipeline(store: Path, overrides: list[str], until: str) -> dict[str, dict]:
+    """Stages up to `until` (cached ones reused); stage -> {"status", "duration_s", "cpu_s"}."""
+    plan = open_plan(ROOT / "params.yaml", overrides + ["runtime.progress=false"], store, until=until)
+    out: dict[str, dict] = {}
+    last = [time.process_time()]
+
+    def report(r) -> None:
+        now = time.process_time()
+        m = read_manifest(r.path)
+        out[r.stage] = {"status": r.status, "duration_s": float(m["duration_s"]), "cpu_s": now - last[0]}
+        last[0] = now
+
+    run_stages(plan, report=report)
+    return out
+
+
+def vqvae_config(plan_params: dict, input_dim: int) -> tuple[VQVAEConfig, dict]:
+    p = plan_params["vqvae"]
+    config = VQVAEConfig(input_dim=input_dim, chunk_len=p["chunk_len"], hidden=p["hidden"],
+                         latent_dim=p["latent_dim"], codebook_size=p["codebook_size"], quantizer=p["quantizer"],
+                         beta=p["beta"], kl_weight=p["kl_weight"], reseed_dead_codes=p["reseed_dead_codes"])
+    return config, p
+
+
+def bare_loop(train: np.ndarray, config: VQVAEConfig, *, epochs: int, batch_size: int, lr: float,
+              seed: int) -> None:
+    """The floor: the same module and optimiser, forward + loss + backward + step and nothing else."""
+    seed_everything(seed)
+    generator = torch.Generator().manual_seed(seed)
+    model = VQVAE(config)
+    model.train()
+    optimizer = torch.optim.Adam(model.parameters(), lr=lr)
+    x_train = torch.from_numpy(np.asarray(train, dtype=np.float32))
+    for _ in range(epochs):
+        for idx in iterate_minibatches(len(x_train), batch_size, shuffle=True, generator=generator):
+            _, _, losses = model(x_train[idx])
+            optimizer.zero_grad(set_to_none=True)
+            losses["total"].backward()
+            optimizer.step()
+
+
+def timed(fn) -> tuple[float, float]:
+    w, c = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w, time.process_time() - c
+
+
+def loop_speed(store: Path, overrides: list[str], epochs: int, repeat: int) -> None:
+    results = run_pipeline(store, overrides, "encode")
+    plan = open_plan(ROOT / "params.yaml", overrides, store, until="encode")
+    meta, z = read_vectors(plan.store.path("encode", plan.key("encode")) / "latents.parquet", "latent")
+    config, p = vqvae_config(plan.params, z.shape[1])
+    n = p["chunk_len"]
+    train = clip_chunks(meta, z, "train", n, p["stride"])
+    val = clip_chunks(meta, z, "val", n, p["stride"])
+    print(f"VQ-VAE loop: {len(train)} training / {len(val)} validation chunks of {n} x {z.shape[1]}, hidden "
+          f"{config.hidden}, codebook {config.codebook_size} ({config.quantizer}), batch {p['batch_size']}, "
+          f"{epochs} epochs, {torch.get_num_threads()} torch threads (upstream: "
+          f"{', '.join(f'{s} {r['status']}' for s, r in results.items())})")
+    chunks = epochs * len(train)
+    stage_s, bare_s = [], []
+    for i in range(repeat):
+        w, c = timed(lambda: train_vqvae(train, val, config, epochs=epochs, batch_size=p["batch_size"],
+                                         lr=p["lr"], patience=None, seed=p["seed"]))
+        stage_s.append(w)
+        print(f"  run {i}: train_vqvae {chunks / w:7.1f} chunks/s ({w:.2f} s wall, {c:.2f} s CPU)", end="")
+        w, c = timed(lambda: bare_loop(train, config, epochs=epochs, batch_size=p["batch_size"], lr=p["lr"],
+                                       seed=p["seed"]))
+        bare_s.append(w)
+        print(f"   bare loop {chunks / w:7.1f} chunks/s ({w:.2f} s wall, {c:.2f} s CPU)")
+    s, b = statistics.median(stage_s), statistics.median(bare_s)
+    print(f"median: train_vqvae {chunks / s:.1f} chunks/s, bare loop {chunks / b:.1f} chunks/s, "
+          f"ratio {b / s:.3f} (target >= 0.9)")
+
+
+def stage_times(store: Path, overrides: list[str]) -> None:
+    t0 = time.perf_counter()
+    results = run_pipeline(store, overrides, "chunk")
+    print(f"stages on the demo corpus, default params{' + ' + ' '.join(overrides) if overrides else ''} "
+          f"({time.perf_counter() - t0:.1f} s in all):")
+    for s in TIMED_STAGES:
+        r = results[s]
+        print(f"  {s:<8} {r['duration_s']:8.2f} s wall  {r['cpu_s']:8.2f} s CPU  ({r['status']}"
+              f"{': the duration is that of the run that made it' if r['status'] == 'cached' else ''})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--store", type=Path, help="artifact store to run into (default: a temporary one)")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    ap.add_argument("--epochs", type=int, default=5, help="epochs per timed VQ-VAE run (default 5)")
+    ap.add_argument("--repeat", type=int, default=3, help="timed pairs of runs (default 3)")
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's own choice)")
+    ap.add_argument("--skip-loop", action="store_true")
+    ap.add_argument("--skip-stages", action="store_true")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    with tempfile.TemporaryDirectory(prefix="g2v-bench-train-") as tmp:
+        store = args.store or Path(tmp) / "artifacts"
+        if not args.skip_stages:
+            stage_times(store, args.overrides)
+        if not args.skip_loop:
+            loop_speed(store, args.overrides, args.epochs, args.repeat)
+
+
+if __name__ == "__main__":
+    main()
