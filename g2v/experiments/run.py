@@ -3,7 +3,7 @@
 A point is done when every stage of its plan is complete in the store; done points are skipped, so rerunning
 an interrupted experiment picks up where it stopped, and within a point the store skips finished stages. Points
 run one after another in this process through g2v.engine.runner.run_stages (Prefect is not started); with
-`workers` they run through the Prefect flow in g2v/experiments/flow.py, each point in a child process
+`workers` they run through the Prefect flow in flows/experiment.py, each point in a child process
 (g2v/experiments/worker.py says why not a thread).
 
 At the end it prints the results table and what sharing saved: the sum of stage times if nothing were shared
@@ -262,7 +262,7 @@ class ExperimentRun:
             elif todo:
                 from g2v.engine.prefect_env import configure
                 configure(self.store.root / ".prefect")  # before Prefect is first imported
-                from g2v.experiments.flow import run_parallel
+                from flows.experiment import run_parallel
                 run_parallel(self.folder.name, todo, workers,
                              lambda pp: self.finish_point(pp, run_in_child(pp, workers)))
         finally:
