@@ -2,18 +2,22 @@
 
 Generates (once, into --dir) a 36,000-frame, 69-joint BVH at 59.94 fps with Trinity-like joint names and
 smooth random motion, then times each step in a fresh subprocess so that peak RSS figures do not mix.
-The features path (b) calls what the preprocess stage calls, in its order: read_bvh, the joint map's
-rotations, resample_rotations to 20 fps, features_from_rotations, Standardiser fit and apply.
+The features path (b) calls what the preprocess stage calls, in its order and with params.yaml's defaults:
+read_bvh, the joint map's rotations, resample_rotations to 20 fps, features_from_rotations, Standardiser
+fit and apply. (The stage reads the values from ingest's Parquet table rather than the BVH itself.)
 
     python bench/ingest.py [--dir bench/.cache] [--repeat 3]
 
 Prints seconds (wall, best of --repeat), CPU seconds, MB/s of file bytes and peak RSS (absolute and above
-the interpreter's RSS after imports), and the ratio to np.loadtxt on the same MOTION block.
+the interpreter's RSS after imports), and the ratio to np.loadtxt on the same MOTION block; then
+project_to_so3 on 12,012 x 15 nearly orthonormal matrices (what smoothing and generation hand it) beside
+the SVD it replaces. Wall figures are only as good as the machine is idle: the load average is printed.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -28,7 +32,8 @@ if str(REPO) not in sys.path:
 from g2v.motion.bvh import Joint, Skeleton, read_bvh, write_bvh  # noqa: E402
 from g2v.motion.canonical import features_from_rotations  # noqa: E402
 from g2v.motion.resample import resample_rotations  # noqa: E402
-from g2v.motion.skeleton import resolve_joint_map  # noqa: E402
+from g2v.motion.rotations import euler_to_matrix, project_to_so3  # noqa: E402
+from g2v.motion.skeleton import guess_joint_map, resolve_joint_map  # noqa: E402
 from g2v.motion.standardise import Standardiser  # noqa: E402
 
 N_FRAMES = 36_000
@@ -120,7 +125,8 @@ def features(path: Path, times: dict[str, float] | None = None) -> np.ndarray:
     motion = read_bvh(path)
     times["read"] = time.perf_counter() - t
     t = time.perf_counter()
-    jm = resolve_joint_map(motion.skeleton.names, "trinity")
+    names = motion.skeleton.names
+    jm = resolve_joint_map(names, guess_joint_map(names))  # params.yaml's defaults: joint_map auto
     R = motion.rotations(list(jm.source))  # (F, 15, 3, 3)
     times["euler->matrix"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -128,9 +134,23 @@ def features(path: Path, times: dict[str, float] | None = None) -> np.ndarray:
     times["resample+project"] = time.perf_counter() - t
     t = time.perf_counter()
     x = features_from_rotations(R).astype(np.float64)  # (F', 135)
-    z = Standardiser.fit(x, "released").apply(x)
+    z = Standardiser.fit(x, "paper").apply(x)  # normalisation: paper
     times["standardise"] = time.perf_counter() - t
     return z
+
+
+def _nearly_orthonormal(n: int, noise: float = 1e-4, seed: int = 0) -> np.ndarray:
+    """(n, 3, 3) random rotations with entry noise of the size resampling and smoothing leave."""
+    rng = np.random.default_rng(seed)
+    R = euler_to_matrix(rng.uniform(-180.0, 180.0, (n, 3)), "ZXY")
+    return R + rng.normal(0.0, noise, R.shape)
+
+
+def _svd_projection(M: np.ndarray) -> np.ndarray:
+    """What project_to_so3 did before: an SVD of every matrix, det forced to +1."""
+    U, _, Vt = np.linalg.svd(M)
+    U[..., :, 2] *= np.sign(np.linalg.det(U @ Vt))[..., None]
+    return U @ Vt
 
 
 def _vm_kb(field: str) -> int:
@@ -144,6 +164,7 @@ def _vm_kb(field: str) -> int:
 
 def measure(kind: str, path: Path) -> dict:
     import pyarrow.csv  # noqa: F401  (imported before the baseline so it is not counted as work)
+    M = _nearly_orthonormal(12_012 * 15) if kind.startswith("project") else None  # input, not work
     base_rss = _vm_kb("VmHWM") / 1024
     steps: dict[str, float] = {}
     c0 = time.process_time()
@@ -154,6 +175,10 @@ def measure(kind: str, path: Path) -> dict:
         shape = features(path, steps).shape
     elif kind == "loadtxt":
         shape = np.loadtxt(path, skiprows=motion_block_start_line(path), dtype=np.float64).shape
+    elif kind == "project":
+        shape = project_to_so3(M).shape
+    elif kind == "project_svd":
+        shape = _svd_projection(M).shape
     else:
         raise ValueError(kind)
     wall = time.perf_counter() - t0
@@ -182,7 +207,7 @@ def main() -> None:
     path = ensure_file(args.dir)
     mb = path.stat().st_size / 1e6
     print(f"file: {path.name}, {mb:.1f} MB, {N_FRAMES} frames x 69 joints; best of {args.repeat}, "
-          f"each run in a fresh process")
+          f"each run in a fresh process; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     best: dict[str, dict] = {}
     for kind in ("parse", "features", "loadtxt"):
         runs = [run_fresh(kind, path) for _ in range(args.repeat)]
@@ -198,6 +223,12 @@ def main() -> None:
     lt = best["loadtxt"]["wall_s"]
     print(f"speed-up over np.loadtxt: parse {lt / best['parse']['wall_s']:.1f}x, "
           f"features end to end {lt / best['features']['wall_s']:.1f}x")
+    proj = {kind: min((run_fresh(kind, path) for _ in range(args.repeat)), key=lambda r: r["wall_s"])
+            for kind in ("project", "project_svd")}
+    print(f"project_to_so3, 12012 x 15 matrices: {proj['project']['wall_s']:.3f} s wall "
+          f"({proj['project']['cpu_s']:.3f} s cpu); SVD {proj['project_svd']['wall_s']:.3f} s "
+          f"({proj['project_svd']['cpu_s']:.3f} s cpu)")
+    print(f"load average after: {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

@@ -118,7 +118,9 @@ def _resample_frames(x: np.ndarray, src_fps: float, dst_fps: float, method: str)
 # Interpolation points: an even number, half on each side of the target time.
 _LAGRANGE_POINTS = 10
 # Target frames per matrix product. Each block reads the source span its frames need; a bigger block
-# wastes more multiplications on zeros, a smaller one pays more per-call overhead.
+# wastes more multiplications on zeros, a smaller one pays more per-call overhead. 16 and 32 cost the
+# same at 59.94 -> 20 fps with 135 entries; from 64 up OpenBLAS splits each product over its threads,
+# and waking them made it four times slower.
 _BLOCK = 16
 
 

@@ -197,9 +197,11 @@ def project_to_so3(M: np.ndarray) -> np.ndarray:
 
 # Matrices per pass (their nine entry rows and temporaries stay in cache).
 _POLAR_CHUNK = 1 << 13
-_POLAR_MAX_STEPS = 12
+# Scaled Newton takes two steps from resampled rotations and six from random Gaussian matrices; a
+# matrix still moving after this many is ill-conditioned and goes to the SVD.
+_POLAR_MAX_STEPS = 10
 # Newton's polar iteration converges quadratically: once a step moves a matrix by less than this
-# (Frobenius norm), its remaining error is below about the square of it, i.e. at rounding level.
+# (Frobenius norm), its remaining error is about half the step's square, under 1e-14.
 _POLAR_STEP_TOL = 1e-7
 # Above this step size the iterate is still far from orthogonal and Frobenius-norm scaling of the
 # step (Higham's) speeds it up; near convergence the scale is ~1 and is left out.
