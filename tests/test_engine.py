@@ -201,7 +201,8 @@ def test_status_json_and_cli_without_prefect(store_copy):
     assert all(s["up_to_date"] and s["reasons"] == [] and len(s["key"]) == 64 for s in data["stages"])
     r = g2v("run", "full-pipeline", "--params", str(TINY), "--store", str(store_copy))
     assert r.returncode == 0, r.stderr
-    assert "Prefect not started" in r.stdout and r.stdout.count(" cached ") == len(STAGES)
+    states = [line.split()[1] for line in r.stdout.splitlines() if line.split()[0] in STAGES]
+    assert "Prefect not started" in r.stdout and states == ["cached"] * len(STAGES)
     r = g2v("status", "--params", str(TINY), "--store", str(store_copy), "--set", "vqvae.codebok_size=3")
     assert r.returncode == 2 and "did you mean 'vqvae.codebook_size'" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
