@@ -65,7 +65,9 @@ def main() -> None:
     stale, own = [], []
     for i in range(args.repeat):
         # A new value each time, so the last stage is stale on every repeat.
-        override = f"evaluate.hist_bin_width={0.5 + 0.01 * i}" if last == "evaluate" else f"{last}.seed={100 + i}"
+        widths = (0.5, 0.25, 0.2, 0.1, 0.05)  # each divides the histograms' 59 cm/s range into whole bins
+        override = f"evaluate.hist_bin_width={widths[i % len(widths)]}" if last == "evaluate" \
+            else f"{last}.seed={100 + i}"
         wall, out = timed(g2v + ["run", "full-pipeline", *base, "--set", override], env)
         line = next(l for l in out.splitlines() if l.startswith(last + " "))
         stale.append(wall)
