@@ -37,7 +37,7 @@ dae:
   noise_rho: 0.1
   dropout: 0.2
   lr: 0.001
-  epochs: 40
+  epochs: 60
   batch_size: 128
   patience: 8                # early stopping on validation MSE
   seed: 0
@@ -78,9 +78,9 @@ translator:
   word_chunk_index: false    # also feed which chunk of the window each word falls in
   teacher_forcing: 1.0
   lr: 0.001
-  epochs: 60
+  epochs: 80
   batch_size: 32
-  patience: 10
+  patience: 30               # on the val token accuracy, which can sit at the majority token's for 20+ epochs
   min_count: 1
   seed: 0
 
@@ -106,9 +106,9 @@ baseline_bt:                 # Yoon et al. 2019's text baseline ("BT" in the pap
   decoder_layers: 2          # GRU over the poses
   dropout: 0.1
   lr: 0.0005
-  epochs: 30
+  epochs: 50
   batch_size: 64
-  patience: 6                # early stopping on the validation loss
+  patience: 8                # early stopping on the validation loss
   l1_weight: 5.0             # loss = l1_weight L1 + continuity_weight continuity - variance_weight variance
   continuity_weight: 0.1
   variance_weight: 0.5
@@ -127,7 +127,7 @@ fgd_extractor:              # 1-D conv autoencoder on real joint positions (GENE
   stride: 10                 # frames between training windows
   feature_dim: 32            # size of the FGD feature
   lr: 0.0005
-  epochs: 40
+  epochs: 60
   batch_size: 64
   seed: 0
 

@@ -31,9 +31,9 @@ from g2v.generation import Generator, resolve_models, timed_words, utterance_to_
 from g2v.params import load_params  # noqa: E402
 from g2v.systems import load_corpus_context  # noqa: E402
 
-# 25 words, trigger words included, at the default 2.5 words per second: 10 s of speech.
+# 24 words, trigger words included: at the default 2.5 words per second, 10.1 s of motion.
 TEXT = ("so I think that everything we built up there is mostly about the people yes and maybe "
-        "I should say that myself before we go on")
+        "I should say that myself now")
 PARTS = ("translate", "decode", "smooth", "write", "total")
 
 

@@ -96,10 +96,12 @@ def loop_speed(store: Path, overrides: list[str], epochs: int, repeat: int) -> N
     n = p["chunk_len"]
     train = clip_chunks(meta, z, "train", n, p["stride"])
     val = clip_chunks(meta, z, "val", n, p["stride"])
+    upstream = ", ".join(f"{s} {r['status']}" for s, r in results.items())
     print(f"VQ-VAE loop: {len(train)} training / {len(val)} validation chunks of {n} x {z.shape[1]}, hidden "
           f"{config.hidden}, codebook {config.codebook_size} ({config.quantizer}), batch {p['batch_size']}, "
-          f"{epochs} epochs, {torch.get_num_threads()} torch threads (upstream: "
-          f"{', '.join(f'{s} {r['status']}' for s, r in results.items())})")
+          f"{epochs} epochs, {torch.get_num_threads()} torch threads (upstream: {upstream})")
+    # The first optimiser built in a process imports torch._dynamo (~1.7 s here): not the loop's cost.
+    torch.optim.Adam([torch.zeros(1, requires_grad=True)])
     chunks = epochs * len(train)
     stage_s, bare_s = [], []
     for i in range(repeat):
@@ -110,10 +112,13 @@ def loop_speed(store: Path, overrides: list[str], epochs: int, repeat: int) -> N
         w, c = timed(lambda: bare_loop(train, config, epochs=epochs, batch_size=p["batch_size"], lr=p["lr"],
                                        seed=p["seed"]))
         bare_s.append(w)
-        print(f"   bare loop {chunks / w:7.1f} chunks/s ({w:.2f} s wall, {c:.2f} s CPU)")
+        print(f"   bare loop {chunks / w:7.1f} chunks/s ({w:.2f} s wall, {c:.2f} s CPU)   "
+              f"ratio {w / stage_s[-1]:.3f}")
     s, b = statistics.median(stage_s), statistics.median(bare_s)
+    # Each pair ran back to back, so its ratio is the least disturbed by the machine's load drifting.
+    pair = statistics.median(bs / ss for bs, ss in zip(bare_s, stage_s))
     print(f"median: train_vqvae {chunks / s:.1f} chunks/s, bare loop {chunks / b:.1f} chunks/s, "
-          f"ratio {b / s:.3f} (target >= 0.9)")
+          f"ratio of medians {b / s:.3f}, median pair ratio {pair:.3f} (target >= 0.9)")
 
 
 def stage_times(store: Path, overrides: list[str]) -> None:

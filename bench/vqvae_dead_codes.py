@@ -65,18 +65,19 @@ def main() -> None:
     train = make_chunks(stream[:split], 20, args.stride)
     val = make_chunks(stream[split:], 20, args.stride)
     print(f"{len(train)} train chunks, {len(val)} val chunks")
-    print("quantizer init    reseed  ppl_vq codes_used val_recon token_recon ratio token_ratio reseeded  time")
+    print("quantizer init    reseed  ppl_vq codes_used val_recon token_recon ratio token_ratio "
+          "reseeded  time")
     runs = [(q, i, r) for q in args.quantizers.split(",") for i in args.inits.split(",")
             for r in (False, True)]
     for quantizer, init, reseed in runs:
         config = VQVAEConfig(quantizer=quantizer, codebook_init=init, reseed_dead_codes=reseed)
         start = time.perf_counter()
-        _, _, m = train_vqvae(train, val, config, epochs=args.epochs, batch_size=args.batch_size,
-                              lr=1e-3, patience=None, seed=args.seed)
+        _, _, m = train_vqvae(train, val, config, epochs=args.epochs,
+                              batch_size=args.batch_size, lr=1e-3, patience=None, seed=args.seed)
         print(f"{quantizer:9} {init:7} {str(reseed):6} {m['ppl_vq']:7.1f} {m['codes_used']:10d} "
               f"{m['val_recon_mse']:9.4f} {m['val_token_recon_mse']:11.4f} {m['ratio']:5.3f} "
-              f"{m['token_ratio']:11.3f} {m['reseeded_total']:8d} {time.perf_counter() - start:5.0f}s",
-              flush=True)
+              f"{m['token_ratio']:11.3f} "
+              f"{m['reseeded_total']:8d} {time.perf_counter() - start:5.0f}s", flush=True)
 
 
 if __name__ == "__main__":

@@ -41,7 +41,9 @@ Choices the paper leaves open, and the released code's alternatives as options:
   starts neither uniform nor one-hot. The training loop does this via `init_codebook`.
 - Dead codes (reseed_dead_codes): codes unused during a training epoch are moved onto random
   encoder outputs (plus noise of reseed_noise times the per-dimension std of those outputs).
-  The reseeding itself is done by the training loop via `reseed_codes`.
+  The reseeding itself is done by the training loop via `reseed_codes`. Default on: it raised
+  PPL_VQ and lowered reconstruction error on the tiny clustered test data and, given enough steps,
+  at the paper's sizes (figures: bench/vqvae_dead_codes.py).
 """
 from __future__ import annotations
 
@@ -296,7 +298,8 @@ class VQVAE(nn.Module):
         return self.decoder(z_q)
 
     def decode_tokens(self, tokens: torch.Tensor) -> torch.Tensor:
-        # (B,) int64 -> (B, n, D), decoding each token's code vector (or KMeans centre)
+        # (B,) int64 -> (B, n, D), decoding each token's code vector (or KMeans centre), as in
+        # Algorithm 1
         return self.decoder(self.codebook[tokens])
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:

@@ -5,6 +5,10 @@ Reads:  chunk (windows.parquet); params `translator`, `vqvae.codebook_size`, `vq
 Writes: model.pt       {"config", "state_dict"} of g2v.models.translator.Translator
         vocab.json     the word vocabulary (built on the training windows)
         curve.parquet  epoch, train_loss, val_loss, val_token_acc, val_bleu4
+Early stopping and the kept epoch go by the free-running validation token accuracy (`translator.monitor`,
+default val_token_acc), not the teacher-forced CE: on the demo corpus the CE is lowest after 1-3 epochs,
+while the model still predicts the marginal token distribution, and the epoch it picks has not learned
+the trigger words (measured: planted-token rate 0.06 there against 0.5 at the accuracy-best epoch).
 Word vectors come from `translator.embedding`: glove-50d (shipped in a PyPI package), fasttext:PATH (.bin with
 subword vectors, or .vec/.txt), or learned (trained from scratch); nothing is downloaded.
 """
@@ -48,7 +52,7 @@ def run(ctx) -> dict:
     model, curve, metrics = train_translator(
         train, val, vocab, vectors, config, epochs=p["epochs"], batch_size=p["batch_size"], lr=p["lr"],
         teacher_forcing=p["teacher_forcing"], patience=p["patience"], seed=p["seed"], device=ctx.device,
-        progress=ctx.show_progress)
+        monitor=p.get("monitor", "val_token_acc"), progress=ctx.show_progress)
     save_model(ctx.out / "model.pt", model, config)
     (ctx.out / "vocab.json").write_text(json.dumps(vocab.to_dict()))
     curve.to_parquet(ctx.out / "curve.parquet", index=False)

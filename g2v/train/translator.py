@@ -29,6 +29,7 @@ from g2v.train import common
 from g2v.train.common import EarlyStopping, iterate_minibatches, resolve_device, seed_everything
 
 CURVE_COLUMNS = ["epoch", "train_loss", "val_loss", "val_token_acc", "val_bleu4"]
+MONITORS = ("val_loss", "val_token_acc", "last")
 
 
 @dataclass
@@ -139,15 +140,23 @@ def train_translator(train_windows: Sequence[Any], val_windows: Sequence[Any], v
                      batch_size: int, lr: float = 1e-3, teacher_forcing: float = 1.0,
                      patience: int | None = None, seed: int = 0,
                      device: str | torch.device = "cpu", grad_clip: float | None = 5.0,
-                     progress: bool = False
+                     monitor: str = "val_loss", progress: bool = False
                      ) -> tuple[Translator, pd.DataFrame, dict[str, float]]:
     """Train a translator; return (best model on CPU in eval mode, curve, metrics).
 
     vectors: (len(vocab), config.embed_dim) float32 initial word embeddings, or None for random.
+    monitor: what early stopping and the restored "best" epoch go by: "val_loss" (teacher-forced
+    CE, lower is better), "val_token_acc" (free-running greedy accuracy, higher is better) or
+    "last" (no early stopping: all epochs, the last one kept, as the released code trains).
+    Where many tokens cannot be predicted from the words (idle motion spread over several codes)
+    the CE is lowest while the model still predicts the marginal token distribution and rises as
+    it becomes sure of the predictable ones.
     curve columns: epoch, train_loss, val_loss (teacher-forced CE), val_token_acc, val_bleu4.
     metrics: val_token_acc, majority_acc (always predicting the most frequent training token),
     val_bleu4, val_loss, best_epoch, epochs_run.
     """
+    if monitor not in MONITORS:
+        raise ValueError(f"monitor must be one of {MONITORS}, got {monitor!r}")
     if epochs < 1:
         raise ValueError(f"epochs must be >= 1, got {epochs}")
     if not 0.0 <= teacher_forcing <= 1.0:
@@ -190,7 +199,7 @@ def train_translator(train_windows: Sequence[Any], val_windows: Sequence[Any], v
         acc, bleu = _scores(model, _greedy(model, val_t, batch_size, dev), val_t.tokens)
         rows.append({"epoch": epoch, "train_loss": total / len(train_w), "val_loss": val_loss,
                      "val_token_acc": acc, "val_bleu4": bleu})
-        if stopper.step(val_loss, model, epoch):
+        if monitor != "last" and stopper.step(val_loss if monitor == "val_loss" else -acc, model, epoch):
             break
 
     stopper.restore(model)
@@ -204,7 +213,7 @@ def train_translator(train_windows: Sequence[Any], val_windows: Sequence[Any], v
         "majority_acc": float((val_t.tokens[:, s:] == majority).float().mean()),
         "val_bleu4": bleu,
         "val_loss": _validation_loss(model, val_t, batch_size, cpu),
-        "best_epoch": int(stopper.best_epoch),
+        "best_epoch": int(stopper.best_epoch) if monitor != "last" else len(rows) - 1,
         "epochs_run": len(rows),
     }
     return model, pd.DataFrame(rows, columns=CURVE_COLUMNS), metrics

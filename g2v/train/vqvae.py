@@ -75,19 +75,23 @@ def encode_all(model: VQVAE, chunks: torch.Tensor, batch_size: int) -> torch.Ten
 
 
 @torch.no_grad()
-def evaluate(model: VQVAE, chunks: torch.Tensor, batch_size: int) -> tuple[float, float, torch.Tensor]:
+def evaluate(model: VQVAE, chunks: torch.Tensor, batch_size: int,
+             token_mse: bool = True) -> tuple[float, float, torch.Tensor]:
     """(reconstruction MSE via the quantised latent, MSE via decode_tokens, tokens) in eval mode.
 
     The token MSE is what generation gets (the decoder sees a code vector, not a soft mixture);
-    it is NaN for a VAE without centroids.
+    it is NaN for a VAE without centroids, and when token_mse is False (the per-epoch check,
+    which needs only the first: a second decoder pass would cost a third of the evaluation).
     """
     model.eval()
-    sq, sq_tok, tokens = 0.0, 0.0, []
+    sq, sq_tok, tokens = 0.0, 0.0 if token_mse else float("nan"), []
     for idx in iterate_minibatches(len(chunks), batch_size, shuffle=False):
         x = chunks[idx]
         recon, tok, _ = model(x)
         sq += ((recon - x) ** 2).sum().item()
-        if (tok >= 0).all():
+        if not token_mse:
+            pass
+        elif (tok >= 0).all():
             sq_tok += ((model.decode_tokens(tok) - x) ** 2).sum().item()
         else:
             sq_tok = float("nan")
@@ -189,7 +193,7 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
             aux_sum += aux.item() * len(idx)
             epoch_tokens.append(tokens.detach())
         epoch_tokens = torch.cat(epoch_tokens)
-        val_recon, _, val_tokens = evaluate(model, x_val, batch_size)
+        val_recon, _, val_tokens = evaluate(model, x_val, batch_size, token_mse=False)
         stop = stopper.step(val_recon, model, epoch)
         reseeded = 0
         if vq and config.reseed_dead_codes and not stop and epoch + 1 < epochs:
@@ -217,7 +221,9 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
         model.set_centroids(torch.from_numpy(kmeans.cluster_centers_).float())
 
     val_recon, val_token_recon, val_tokens = evaluate(model, x_val, batch_size)
-    _, _, train_tokens = evaluate(model, x_train, batch_size)
+    # Tokens only (encoder + quantiser): decoding every training chunk twice for nothing was a fifth of
+    # a short run's time (bench/train.py).
+    train_tokens = torch.from_numpy(tokenize(model, train, batch_size))
     mean_chunk_mse = float(((val - train.mean(axis=0)) ** 2).mean())
     metrics = {
         "val_recon_mse": val_recon,
