@@ -33,7 +33,7 @@ from g2v.systems import load_corpus_context  # noqa: E402
 
 # 24 words, trigger words included: at the default 2.5 words per second, 10.1 s of motion.
 TEXT = ("so I think that everything we built up there is mostly about the people yes and maybe "
-        "I should say that myself now")
+        "I should say that myself right now")
 PARTS = ("translate", "decode", "smooth", "write", "total")
 
 

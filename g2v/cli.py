@@ -154,6 +154,10 @@ def cmd_generate(args) -> int:
 
     if (args.text is None) == (args.transcript is None):
         raise ParamError("give exactly one of --text or --transcript")
+    import torch
+    # One utterance is a chain of tiny GRU steps: a second thread only adds hand-offs (bench/generate.py
+    # measured a median of 51 ms on one thread against 138 ms on two, on a loaded 2-core machine).
+    torch.set_num_threads(1)
     plan = _open(args)
     g = plan.params["generate"]
     try:

@@ -47,6 +47,8 @@ class Generator:
     first_token: int                # for first_token="given": the most frequent training token
     retrieval: dict[int, np.ndarray] | None = None   # token -> (k, n, 135) real training chunks
     timings: Timings = field(default_factory=Timings)
+    # clip -> its mean root position, read once: re-reading the motion table was a tenth of a warm call.
+    root_positions: dict[str, np.ndarray] = field(default_factory=dict)
 
     @classmethod
     def load(cls, preprocess: Path, dae: Path, vqvae: Path, chunk: Path, translator: Path,
@@ -188,6 +190,8 @@ def utterance_to_bvh(gen: Generator, corpus, words: list[str], starts: list[floa
     n_frames = max(1, int(round(duration * gen.fps)))
     tokens, R = gen.motion(words, starts, ends, n_frames, gen=params, seed=params["seed"])
     t0 = time.perf_counter()
-    write_bvh(out, info.skeleton, 1.0 / gen.fps, bvh_values(info, R, corpus.mean_root_position(clip)))
+    if clip not in gen.root_positions:
+        gen.root_positions[clip] = corpus.mean_root_position(clip)
+    write_bvh(out, info.skeleton, 1.0 / gen.fps, bvh_values(info, R, gen.root_positions[clip]))
     write_seconds = time.perf_counter() - t0
     return {"frames": n_frames, "seconds": n_frames / gen.fps, "tokens": tokens, "write": write_seconds}

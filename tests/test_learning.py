@@ -277,3 +277,48 @@ def test_baseline_bt_is_trained(store):
     assert len(curve) >= 2
     assert curve["train_loss"].iloc[-1] < 0.9 * curve["train_loss"].iloc[0]
     assert m["val_l1"] < m["mean_pose_l1"]
+
+
+# --- the translator's model selection (what the translator stage relies on) ----------------------------
+
+def _keyword_windows(n: int, seed: int) -> list:
+    """Windows of 6 one-second chunks: a chunk holding "alpha" has token 1, any other a random token 2..5."""
+    from g2v.train.translator import TranslatorWindow
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        words, starts, tokens = [], [], []
+        for c in range(6):
+            ws = [f"w{i}" for i in rng.integers(0, 8, 2)]
+            if rng.random() < 0.3:
+                ws[int(rng.integers(2))] = "alpha"
+            words += ws
+            starts += [c + 0.2, c + 0.6]
+            tokens.append(1 if "alpha" in ws else int(rng.integers(2, 6)))
+        out.append(TranslatorWindow(words, starts, tokens))
+    return out
+
+
+@pytest.mark.parametrize("monitor", ["val_loss", "val_token_acc", "last"])
+def test_translator_keeps_the_epoch_its_monitor_picks(monitor):
+    from g2v.models.translator import TranslatorConfig
+    from g2v.text.vocab import Vocab
+    from g2v.train.translator import train_translator
+
+    # Few windows and a high learning rate, so that the three criteria pick three different epochs
+    # (measured: 0, 6 and 9 of 10).
+    train, val = _keyword_windows(24, 0), _keyword_windows(12, 1)
+    vocab = Vocab.build(w.words for w in train)
+    config = TranslatorConfig(vocab_size=len(vocab), embed_dim=8, hidden=16, encoder_layers=1, n_tokens=6,
+                              token_embed=8, decoder_layers=1, dropout=0.0, first_token="predict",
+                              word_chunk_index=True, n_chunks=6, chunk_seconds=1.0)
+    _, curve, m = train_translator(train, val, vocab, None, config, epochs=10, batch_size=4, lr=0.02,
+                                   patience=None, seed=0, monitor=monitor)
+    best = {"val_loss": int(curve["val_loss"].idxmin()), "val_token_acc": int(curve["val_token_acc"].idxmax()),
+            "last": len(curve) - 1}[monitor]
+    assert len(curve) == 10 and m["best_epoch"] == best
+    # The returned model is that epoch's: it scores what the curve recorded for it.
+    assert m["val_token_acc"] == pytest.approx(curve["val_token_acc"].iloc[best])
+    with pytest.raises(ValueError, match="monitor"):
+        train_translator(train, val, vocab, None, config, epochs=1, batch_size=8, monitor="bleu")

@@ -5,10 +5,11 @@ Reads:  chunk (windows.parquet); params `translator`, `vqvae.codebook_size`, `vq
 Writes: model.pt       {"config", "state_dict"} of g2v.models.translator.Translator
         vocab.json     the word vocabulary (built on the training windows)
         curve.parquet  epoch, train_loss, val_loss, val_token_acc, val_bleu4
-Early stopping and the kept epoch go by the free-running validation token accuracy (`translator.monitor`,
-default val_token_acc), not the teacher-forced CE: on the demo corpus the CE is lowest after 1-3 epochs,
-while the model still predicts the marginal token distribution, and the epoch it picks has not learned
-the trigger words (measured: planted-token rate 0.06 there against 0.5 at the accuracy-best epoch).
+Early stopping and the kept epoch go by the free-running validation token accuracy (`translator.monitor`
+when params.yaml has it, else val_token_acc), not the teacher-forced CE: on the demo corpus the CE is
+lowest after 1-5 epochs, while the model still predicts the marginal token distribution, and that epoch
+has not learned the trigger words (measured with a 16-code VQ-VAE: the trigger chunks' token right 6 % of
+the time at the CE-best epoch, 47 % at the accuracy-best one).
 Word vectors come from `translator.embedding`: glove-50d (shipped in a PyPI package), fasttext:PATH (.bin with
 subword vectors, or .vec/.txt), or learned (trained from scratch); nothing is downloaded.
 """
