@@ -77,6 +77,7 @@ translator:
   first_token: predict       # predict (from a start symbol) | given (released code)
   word_chunk_index: false    # also feed which chunk of the window each word falls in
   teacher_forcing: 1.0
+  monitor: val_token_acc     # which epoch to keep: val_token_acc | val_loss (teacher-forced) | last
   lr: 0.001
   epochs: 80
   batch_size: 32

@@ -53,7 +53,7 @@ def run(ctx) -> dict:
     model, curve, metrics = train_translator(
         train, val, vocab, vectors, config, epochs=p["epochs"], batch_size=p["batch_size"], lr=p["lr"],
         teacher_forcing=p["teacher_forcing"], patience=p["patience"], seed=p["seed"], device=ctx.device,
-        monitor=p.get("monitor", "val_token_acc"), progress=ctx.show_progress)
+        monitor=p["monitor"], progress=ctx.show_progress)
     save_model(ctx.out / "model.pt", model, config)
     (ctx.out / "vocab.json").write_text(json.dumps(vocab.to_dict()))
     curve.to_parquet(ctx.out / "curve.parquet", index=False)
