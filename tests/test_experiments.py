@@ -20,7 +20,7 @@ import pytest
 
 from g2v.engine import runner
 from g2v.errors import ParamError
-from g2v.experiments import cli
+from g2v import cli
 from g2v.experiments import results as R
 from g2v.experiments.grid import Point, parse_grid, product, resolve, split_values
 from g2v.experiments.presets import PRESETS
@@ -292,7 +292,7 @@ def test_workers_give_the_same_results_as_sequential_and_share_a_stage_once(lab,
     for stage in ("ingest", "preprocess"):  # upstream of the grid: copied so the children start at the DAE
         shutil.copytree(lab.store / stage, store / stage)
     proc = subprocess.run(
-        [sys.executable, "-m", "g2v.experiments.cli", "experiment", "par", "--grid", "vqvae.seed=0,1",
+        [sys.executable, "-m", "g2v.cli", "experiment", "par", "--grid", "vqvae.seed=0,1",
          "--params", str(TINY), "--until", UNTIL, "--store", str(store), "--root", str(tmp_path / "e"),
          "--workers", "2"], cwd=ROOT, env=prefect_env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]

@@ -15,9 +15,8 @@ line), 130 when interrupted (rerun the same command to resume).
 from __future__ import annotations
 
 import argparse
-import sys
 
-from g2v.errors import InputError, ParamError
+from g2v.errors import ParamError
 
 DEFAULT_ROOT = "experiments"
 
@@ -106,26 +105,3 @@ def cmd_experiment(args) -> int:
               flush=True)
         failed = experiment.run(args.workers)
     return 1 if failed else 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m g2v.experiments.cli experiment ...`, with the same error lines and exit codes as `g2v`."""
-    parser = argparse.ArgumentParser(prog="g2v")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ParamError, InputError, KeyError) as e:
-        msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
-        print(f"g2v: error: {msg}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("g2v: interrupted", file=sys.stderr)
-        return 130
-    except Exception as e:
-        print(f"g2v: error: {type(e).__name__}: {e}", file=sys.stderr)
-        return 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())
