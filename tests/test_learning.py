@@ -322,3 +322,17 @@ def test_translator_keeps_the_epoch_its_monitor_picks(monitor):
     assert m["val_token_acc"] == pytest.approx(curve["val_token_acc"].iloc[best])
     with pytest.raises(ValueError, match="monitor"):
         train_translator(train, val, vocab, None, config, epochs=1, batch_size=8, monitor="bleu")
+
+
+def test_proposed_shows_the_planted_gestures_far_more_often_than_random_chunks(store):
+    """Issue 6's check, on the motion itself: the detector evaluate uses, proposed vs baseline_random."""
+    from g2v.demo.relation import planted_rate
+    from g2v.systems import read_system
+
+    random_dir = _run(store.root, [], "baseline_random")["baseline_random"].path
+    proposed = read_system(_artifact(store, "generate"))
+    clips = sorted(proposed)
+    ours = planted_rate(proposed, _relation(store), 20.0, clips)["rate"]
+    theirs = planted_rate(read_system(random_dir), _relation(store), 20.0, clips)["rate"]
+    print(f"planted-gesture rate: proposed {ours:.2f}, random training chunks {theirs:.2f}")
+    assert ours >= theirs + 0.15 and ours >= 2.5 * theirs
