@@ -20,14 +20,6 @@ P = 6
 FILLER = [f"w{i}" for i in range(10)]
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
-
-
 def planted_samples(n: int, seed: int) -> list[BTSample]:
     rng = random.Random(seed)
     t = np.arange(30)[:, None] / 20.0

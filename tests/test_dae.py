@@ -10,15 +10,6 @@ from g2v.train.common import load_model, save_model
 from g2v.train.dae import train_dae
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # The suite shares two cores: a second intra-op thread only adds contention here.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def low_rank_frames(n: int, seed: int, dim: int = 135, rank: int = 8) -> np.ndarray:
     """Frames on a fixed random rank-8 subspace (the same subspace for every seed) + small noise."""
     basis = np.random.default_rng(1234).standard_normal((rank, dim)) / np.sqrt(rank)

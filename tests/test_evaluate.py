@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-import torch
 from PIL import Image
 
 from g2v.engine.runner import StageContext
@@ -31,14 +30,6 @@ UPSTREAM = ("ingest", "preprocess", "dae", "vqvae", "chunk", "translator", "fgd_
 TABLE_METRICS = {"jerk", "acceleration", "hellinger_velocity", "hellinger_acceleration", "fgd", "ppl_mt",
                  "diversity", "bleu4", "planted_rate"}
 PNGS = ("velocity_histogram.png", "acceleration_histogram.png", "codebook_usage.png", "training_curves.png")
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def _latest(store: Path, stage: str) -> Path:

@@ -40,15 +40,6 @@ def _windows(seqs: list[np.ndarray], stride: int = 5) -> np.ndarray:
     return np.concatenate([make_windows(P, WINDOW, stride) for P in seqs])
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    # Tiny models gain nothing from threads, and the test machine's 2 cores are shared.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
 def data():
     rng = np.random.default_rng(0)

@@ -26,14 +26,6 @@ T = 6
 K = 20
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
-
-
 def planted_windows(n: int, seed: int, per_chunk: tuple[int, int] = (2, 2)) -> list[TranslatorWindow]:
     rng = random.Random(seed)
     out = []

@@ -15,15 +15,6 @@ from g2v.train.vqvae import make_chunks, token_perplexity, tokenize, train_vqvae
 N_FRAMES, DIM, N_CLUSTERS = 8, 6, 4
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # The suite shares two cores: a second intra-op thread only adds contention here.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def tiny_config(quantizer: str, **kw) -> VQVAEConfig:
     sizes = {"input_dim": DIM, "chunk_len": N_FRAMES, "hidden": 32, "latent_dim": 64,
              "codebook_size": 16}
