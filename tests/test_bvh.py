@@ -10,8 +10,9 @@ import g2v.motion.bvh as bvh
 from g2v.errors import InputError
 from g2v.motion.bvh import Joint, Skeleton, parse_bvh_text, read_bvh, values_from_rotations, write_bvh
 from g2v.motion.rotations import euler_to_matrix
+from conftest import SHARED_DATA
 
-CMU = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "cmu" / "example.bvh"
+CMU = SHARED_DATA / "cmu" / "example.bvh"
 
 
 @pytest.fixture

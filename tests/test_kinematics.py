@@ -1,7 +1,6 @@
 """Forward kinematics against a hand-computed chain and against scipy-based composition on a real file."""
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,8 +8,9 @@ from scipy.spatial.transform import Rotation
 
 from g2v.motion.bvh import Joint, Skeleton, read_bvh
 from g2v.motion.kinematics import fk_from_rotations, forward_kinematics
+from conftest import SHARED_DATA
 
-CMU = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "cmu" / "example.bvh"
+CMU = SHARED_DATA / "cmu" / "example.bvh"
 ROOT6 = ["Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"]
 
 

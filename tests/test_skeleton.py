@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import re
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +13,7 @@ from g2v.motion.bvh import read_bvh
 from g2v.motion.skeleton import (CANONICAL_JOINTS, JOINT_MAPS, MissingJointWarning, guess_joint_map,
                                  resolve_joint_map, rotations_by_source_name, select_rotations)
 
-SHARED_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+from conftest import SHARED_DATA
 CMU_BVH = SHARED_DATA / "cmu" / "example.bvh"
 
 # Joint names of the GENEA 2022-23 (Talking With Hands) skeleton's upper body, as in its BVH files.

@@ -19,8 +19,9 @@ from g2v.text.transcripts import (
     read_tsv,
     words_table,
 )
+from conftest import SHARED_DATA
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+DATA = SHARED_DATA
 GOOGLE = DATA / "genea2020_json" / "jeremy_howard.json"
 TSV = DATA / "tsv" / "tts_align_process.tsv"
 GENTLE = DATA / "tsv" / "tts_align.txt"

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import random
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +19,7 @@ from g2v.text.vocab import PAD, UNK, Vocab
 from g2v.train.common import load_model, save_model
 from g2v.train.translator import (TranslatorWindow, encode_windows, train_translator,
                                   translate_clip, translate_windows, word_chunk_ids)
+from conftest import SHARED_DATA
 
 FILLER = [f"w{i}" for i in range(20)]
 T = 6
@@ -300,7 +300,7 @@ def test_real_transcript_and_glove_vectors_plumbing():
     from g2v.text.transcripts import read_google_json, words_table
     from g2v.text.vectors import load_vectors
 
-    data = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+    data = SHARED_DATA
     json_path = data / "genea2020_json" / "jeremy_howard.json"
     glove_path = data / "glove" / "glove.6B.50d.top5000+transcripts.txt"
     if not (json_path.exists() and glove_path.exists()):

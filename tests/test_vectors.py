@@ -16,8 +16,9 @@ from g2v.text.vectors import (
     fasttext_hash,
     load_vectors,
 )
+from conftest import SHARED_DATA
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+DATA = SHARED_DATA
 GLOVE_TXT = DATA / "glove" / "glove.6B.50d.top5000+transcripts.txt"
 
 needs_glove_txt = pytest.mark.skipif(not GLOVE_TXT.is_file(), reason="shared/data GloVe subset absent")
