@@ -116,6 +116,6 @@ def hellinger(p: np.ndarray, q: np.ndarray) -> float:
     p, q = normalise(p), normalise(q)
     if p.shape != q.shape:
         raise ValueError(f"histograms differ in length: {p.shape[0]} vs {q.shape[0]}")
-    bc = float(np.sqrt(p * q).sum())
-    # Rounding can push the Bhattacharyya coefficient a hair above 1 for equal histograms.
-    return float(np.sqrt(max(0.0, 1.0 - bc)))
+    # sqrt(0.5 sum (sqrt p - sqrt q)^2) equals sqrt(1 - BC) for normalised histograms, but is exactly 0 for
+    # equal ones: 1 - BC can round to 1e-16 either side of 0, whose square root (1e-8) is no longer 0.
+    return float(np.sqrt(0.5 * np.sum((np.sqrt(p) - np.sqrt(q)) ** 2)))
