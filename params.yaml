@@ -15,9 +15,10 @@ data:
   missing_transcript: error  # error | warn: a clip without a transcript (warn: kept, with no words)
   transcript_overrun: warn   # error | warn: words ending after the motion does
   demo:                      # the demo corpus (used when `corpus` is empty)
-    n_clips: 10              # the last two are the test clips TestSeq001, TestSeq002
+    spec: trinity            # trinity (Trinity-like rig, 59.94 fps, JSON) | studio (62-joint b_ rig, XYZ, 30 fps, TSV)
+    n_clips: 10              # the last ones are the test clips TestSeq001... (2 for trinity, 3 for studio)
     clip_seconds: 30.0
-    fps: 59.94
+    fps: auto                # motion fps written; auto = the spec's own
     seed: 0
 
 preprocess:

@@ -19,6 +19,10 @@ LAYOUTS: dict[str, tuple[str, tuple[str, ...], str]] = {
 }
 
 
+# A planted corpus (g2v.demo) written to a folder carries its relation here; ingest passes it on to evaluate.
+PLANTED_RELATION = "relation.json"
+
+
 @dataclass(frozen=True)
 class ClipFiles:
     clip: str
@@ -80,7 +84,7 @@ def corpus_files(params: dict, stage: str = "ingest") -> list[Path]:
     root = corpus_root(data)
     if root is None:
         return []
-    files: list[Path] = []
+    files: list[Path] = [root / PLANTED_RELATION] if (root / PLANTED_RELATION).is_file() else []
     for c in list_clips(data, root):
         files.append(c.motion)
         if c.transcript is not None:

@@ -19,7 +19,8 @@ DEFAULT_PARAMS = Path(__file__).resolve().parent.parent / "params.yaml"
 # Keys whose default is a mapping the user fills freely (a joint map, say): any keys are allowed below them.
 OPEN_MAPPINGS = {"preprocess.custom_joint_map"}
 # Keys that take one of several types: a split is a count of clips or a list of names/globs.
-UNIONS: dict[str, tuple[type, ...]] = {"data.val": (int, list), "data.test": (int, list)}
+UNIONS: dict[str, tuple[type, ...]] = {"data.val": (int, list), "data.test": (int, list),
+                                       "data.demo.fps": (str, int, float)}  # "auto" or a number
 
 
 def _load_yaml(path: Path) -> dict:

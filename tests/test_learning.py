@@ -1,7 +1,8 @@
 """The models learn the demo corpus: what the pipeline must show on data with a known answer.
 
-The demo corpus plants six gestures, each started by its trigger word on a whole second of clip time
-(relation.json), so with 20-frame chunks at 20 fps every planted gesture fills exactly one chunk. On a demo
+The demo corpus plants six gestures, each started by its trigger word at the word's onset, anywhere in time
+(relation.json); a gesture lasts 1.2 s, so with 20-frame chunks at 20 fps it spans two or three chunks, and the
+chunk holding most of it stands for it in the token checks below (`_event_chunk`). On a demo
 corpus of 12 clips of 30 s (8 training, 2 validation, the last two the test clips) with small models and a
 16-code book, one store built once for the module (about a minute on one core):
 
@@ -84,21 +85,27 @@ def _relation(store: Built) -> dict:
     return json.loads((_artifact(store, "ingest") / "relation.json").read_text())
 
 
-def _event_chunk(start: float, fps: float, n: int) -> int:
-    j = start * fps / n
-    assert abs(j - round(j)) < 1e-6, f"planted onset {start} s does not start a {n}-frame chunk at {fps} fps"
-    return int(round(j))
+def _event_chunk(start: float, end: float, fps: float, n: int) -> int:
+    """The n-frame chunk that holds most of the planted gesture over [start, end) s (the earlier one on a tie).
+
+    Onsets fall anywhere in time, so a gesture starts inside a chunk and runs into the next one or two; the
+    chunk with the largest share of it is where its token should show.
+    """
+    seconds = n / fps
+    first, last = int(np.floor(start / seconds)), int(np.floor((end - 1e-9) / seconds))
+    overlap = [min(end, (k + 1) * seconds) - max(start, k * seconds) for k in range(first, last + 1)]
+    return first + int(np.argmax(overlap))
 
 
 def _gesture_tokens(store: Built) -> tuple[dict[str, list[int]], dict[str, int]]:
-    """gesture -> tokens of the training chunks that start at its planted onsets, and its majority token."""
+    """gesture -> tokens of the training chunks holding most of its planted events, and its majority token."""
     relation = _relation(store)
     chunks = pd.read_parquet(_artifact(store, "chunk") / "chunks.parquet")
     train = chunks[(chunks["split"] == "train") & ~chunks["mirrored"].astype(bool)]
     token_at = {(r.clip, int(r.chunk)): int(r.token) for r in train.itertuples(index=False)}
     by_gesture: dict[str, list[int]] = {}
     for e in relation["events"]:
-        key = (e["clip"], _event_chunk(e["start"], 20.0, 20))
+        key = (e["clip"], _event_chunk(e["start"], e["end"], 20.0, 20))
         if key in token_at:
             by_gesture.setdefault(e["gesture"], []).append(token_at[key])
     majority = {g: Counter(t).most_common(1)[0][0] for g, t in by_gesture.items()}
@@ -189,7 +196,7 @@ def test_trigger_words_generate_the_planted_tokens(store):
     hits, chance = [], []
     for e in events:
         want = majority[e["gesture"]]
-        hits.append(generated[e["clip"]].get(_event_chunk(e["start"], 20.0, 20)) == want)
+        hits.append(generated[e["clip"]].get(_event_chunk(e["start"], e["end"], 20.0, 20)) == want)
         chance.append(counts[want] / total)
     rate, base = float(np.mean(hits)), float(np.mean(chance))
     print(f"\nplanted-token rate on the test clips' trigger words {rate:.2f} ({sum(hits)}/{len(hits)}), "

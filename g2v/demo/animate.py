@@ -1,54 +1,105 @@
-"""The demo character's motion for one clip: rest pose, idle sway, beats, planted gestures and noise.
+"""A demo character's motion for one clip: rest pose, base motion, planted gestures and noise.
 
-Everything is built as Euler angles (z, x, y) in degrees per joint, the BVH channel order, and added:
+Everything is built as Euler angles per joint in the rig's channel order, in degrees, and added:
 
-- rest pose (`g2v.demo.rig.rest_pose`);
-- idle sway: two slow sinusoids (periods 3.5-9 s, random phases) per channel of the spine, neck, head
-  and arms, under 2 degrees, visible in the pauses;
-- beats: on about half of the ordinary words, a 0.28-0.42 s flick of one forearm (or both) starting at
-  the word's onset, 5-16 degrees; never overlapping a planted gesture, so the planted second belongs
-  to its gesture alone;
-- planted gestures: at each event, `gesture_offsets` over exactly `gesture_seconds`, with amplitude
+- rest pose (the rig's), shifted per clip by the speaker's own posture (`Speaker.rest`, a few degrees
+  per joint of `BaseMotion.speaker`), so that no two clips stand quite alike;
+- idle sway: two slow sinusoids (periods 3.5-9 s, random phases) per channel of `BaseMotion.sway`,
+  scaled per speaker;
+- posture drift: an Ornstein-Uhlenbeck walk per channel of `BaseMotion.drift` (stationary std of a few
+  degrees, time constant `drift_seconds`), the slow wandering that sinusoids lack;
+- beats: on a speaker's share of the ordinary words, a 0.28-0.42 s flick (`beat_shape`: forearm and
+  wrist) of one arm or both starting at the word's onset, at the speaker's own amplitude; never within
+  0.15 s of a planted gesture or a spontaneous movement, so a planted gesture's window belongs to it;
+- spontaneous movements (`BaseMotion.spontaneous`: adjusting posture, touching the face, ...) at the
+  times `g2v.demo.timeline.place_spontaneous` picked, tied to no word and never near a planted gesture;
+- planted gestures: at each event, the gesture's offsets over its own duration, with amplitude
   x U(0.85, 1.15) and internal timing jitter (a monotone re-timing that moves the inner key poses by up
-  to ~0.08 of the gesture length) but the onset and the end fixed;
+  to ~0.05 of the gesture length) but the onset and the end fixed;
 - noise on every channel: Gaussian, smoothed over ~40 ms so it looks like mocap jitter, not static.
 
-The Hips carry a slow weight shift (position and turn); preprocessing zeroes the root anyway.
+The root carries a slow weight shift (position and turn about Y); preprocessing zeroes the root anyway.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
+from scipy.signal import lfilter
 
-from g2v.demo.gestures import beat_offsets, gesture_offsets
-from g2v.demo.rig import HIPS_HEIGHT_CM, ROOT, demo_skeleton, rest_pose, with_left_side
-from g2v.demo.timeline import ClipScript
+from g2v.demo.gestures import Gesture, beat_offsets, gesture_offsets
+from g2v.demo.rig import Angles, Rig
+from g2v.demo.timeline import ClipScript, Movement
 
-AMPLITUDE_RANGE = (0.85, 1.15)
-TIMING_JITTER = 0.15            # see gestures.warp_time: inner keys move by up to 0.15/pi of the gesture
-BEAT_SHARE = 0.5
-BEAT_SECONDS = (0.28, 0.42)
-BEAT_DEGREES = (5.0, 16.0)
-NOISE_DEGREES = 0.15
-NOISE_SMOOTH_SECONDS = 0.04
-
-# Peak sway per channel (z, x, y) in degrees; left joints mirror the right ones' amplitudes.
-SWAY_DEGREES = with_left_side({
-    "Spine": (0.6, 0.5, 0.4), "Spine1": (0.5, 0.4, 0.3), "Spine2": (0.4, 0.3, 0.3),
-    "Spine3": (0.3, 0.3, 0.3), "Neck": (0.4, 0.6, 0.8), "Neck1": (0.3, 0.5, 0.6),
-    "Head": (0.5, 0.8, 1.2), "RightArm": (0.5, 0.3, 0.5), "RightForeArm": (0.0, 0.0, 0.6),
-})
+_BEAT_SIDES = ("right", "right", "left", "both")
+_BEAT_CLEARANCE_S = 0.15
 
 
-def _sway(rng: np.random.Generator, t: np.ndarray) -> dict[str, np.ndarray]:
+@dataclass(frozen=True)
+class BaseMotion:
+    """What a spec's character does besides its planted gestures (the module docstring says how)."""
+
+    sway: Mapping[str, Angles]             # peak sway per channel, degrees; right and centre joints
+    beat_shape: Mapping[str, Angles]       # right joints: offset per degree of beat amplitude at the peak
+    drift: Mapping[str, float]             # joint -> stationary std of its OU walk, degrees; right and centre
+    speaker: Mapping[str, float]           # joint -> std of a clip's rest offset, degrees; both sides drawn
+    spontaneous: tuple[Gesture, ...] = ()
+    spontaneous_per_minute: float = 0.0
+    drift_seconds: float = 12.0
+    beat_share: tuple[float, float] = (0.35, 0.65)
+    beat_scale: tuple[float, float] = (0.75, 1.25)
+    sway_scale: tuple[float, float] = (0.7, 1.3)
+    beat_seconds: tuple[float, float] = (0.28, 0.42)
+    beat_degrees: tuple[float, float] = (5.0, 16.0)
+    amplitude: tuple[float, float] = (0.85, 1.15)
+    timing_jitter: float = 0.15             # see gestures.warp_time
+    noise_degrees: float = 0.15
+    noise_smooth_seconds: float = 0.04
+
+
+@dataclass(frozen=True)
+class Speaker:
+    """One clip's speaker: posture offsets from the rig's rest, beat habits, sway strength."""
+
+    rest: Mapping[str, np.ndarray]
+    beat_share: float
+    beat_scale: float
+    sway_scale: float
+
+
+def draw_speaker(rng: np.random.Generator, rig: Rig, base: BaseMotion) -> Speaker:
+    """A clip's speaker; the left side is drawn on its own, since nobody stands exactly symmetric."""
+    rest = {}
+    for name in sorted(base.speaker):
+        for joint in sorted({name, rig.twin(name)}):
+            rest[joint] = rng.normal(0.0, base.speaker[name], size=3)
+    return Speaker(rest, float(rng.uniform(*base.beat_share)), float(rng.uniform(*base.beat_scale)),
+                   float(rng.uniform(*base.sway_scale)))
+
+
+def _sway(rng: np.random.Generator, rig: Rig, base: BaseMotion, t: np.ndarray) -> dict[str, np.ndarray]:
     out = {}
-    for name in sorted(SWAY_DEGREES):
-        amp = np.abs(SWAY_DEGREES[name])  # (3,)
+    for name, peak in sorted(rig.with_left_side(base.sway).items()):
         periods = rng.uniform(3.5, 9.0, size=(2, 3))
         phases = rng.uniform(0.0, 2.0 * np.pi, size=(2, 3))
         wave = 0.7 * np.sin(2 * np.pi * t[:, None] / periods[0] + phases[0]) \
             + 0.5 * np.sin(2 * np.pi * t[:, None] / periods[1] + phases[1])  # (F, 3)
-        out[name] = amp * wave / 1.2
+        out[name] = np.abs(peak) * wave / 1.2
+    return out
+
+
+def _drift(rng: np.random.Generator, rig: Rig, base: BaseMotion, n_frames: int, fps: float) -> dict[str, np.ndarray]:
+    """An Ornstein-Uhlenbeck walk per channel, started from its stationary distribution."""
+    a = float(np.exp(-1.0 / (fps * base.drift_seconds)))
+    out = {}
+    for name in sorted(base.drift):
+        for joint in sorted({name, rig.twin(name)}):
+            std = base.drift[name]
+            steps = rng.standard_normal((n_frames, 3)) * std * np.sqrt(1.0 - a * a)
+            steps[0] = rng.standard_normal(3) * std
+            out[joint] = lfilter([1.0], [1.0, -a], steps, axis=0)  # walk[k] = a walk[k-1] + steps[k]
     return out
 
 
@@ -56,56 +107,71 @@ def _overlaps(a0: float, a1: float, spans: list[tuple[float, float]]) -> bool:
     return any(a0 < b1 and b0 < a1 for b0, b1 in spans)
 
 
-def _add(angles: np.ndarray, index: dict[str, int], offsets: dict[str, np.ndarray],
+def _add(angles: np.ndarray, index: dict[str, int], offsets: Mapping[str, np.ndarray],
          frames: slice = slice(None)) -> None:
     for name, value in offsets.items():
         angles[frames, index[name]] += value
 
 
-def animate_clip(script: ClipScript, rng: np.random.Generator, fps: float, n_frames: int,
-                 gesture_seconds: float) -> np.ndarray:
-    """Channel values (n_frames, C) of the demo skeleton for one clip, in BVH file order."""
-    skeleton = demo_skeleton()
+def _frames(start: float, end: float, fps: float) -> slice:
+    return slice(int(np.floor(start * fps)), int(np.ceil(end * fps)) + 1)
+
+
+def animate_clip(script: ClipScript, movements: tuple[Movement, ...], speaker: Speaker, rng: np.random.Generator,
+                 fps: float, n_frames: int, rig: Rig, gestures: Mapping[str, Gesture],
+                 base: BaseMotion) -> np.ndarray:
+    """Channel values (n_frames, C) of the rig's skeleton for one clip, in BVH file order."""
+    skeleton = rig.skeleton()
     index = {name: i for i, name in enumerate(skeleton.names)}
     t = np.arange(n_frames) / fps  # (F,)
-    angles = np.zeros((n_frames, len(index), 3))  # (F, N, 3) as (z, x, y)
+    angles = np.zeros((n_frames, len(index), 3))  # (F, N, 3) in the rig's channel order
 
-    _add(angles, index, {n: np.broadcast_to(a, (n_frames, 3)) for n, a in rest_pose().items()})
-    _add(angles, index, _sway(rng, t))
+    _add(angles, index, {n: np.broadcast_to(a, (n_frames, 3)) for n, a in rig.rest_pose().items()})
+    _add(angles, index, {n: np.broadcast_to(a, (n_frames, 3)) for n, a in speaker.rest.items()})
+    _add(angles, index, {n: speaker.sway_scale * v for n, v in _sway(rng, rig, base, t).items()})
+    _add(angles, index, _drift(rng, rig, base, n_frames, fps))
 
-    windows = [(e.start, e.end) for e in script.events]
+    windows = [(e.start, e.end) for e in script.events] + [(m.start, m.end) for m in movements]
     for words in script.sentences:
         for w in words:
             # Drawn for every ordinary word, used or not, so one word's fate never shifts the next draws.
-            use, dur = rng.random() < BEAT_SHARE, rng.uniform(*BEAT_SECONDS)
-            amp, side = rng.uniform(*BEAT_DEGREES), ("Right", "Right", "Left", "both")[rng.integers(4)]
-            if w.trigger is not None or not use or _overlaps(w.start - 0.05, w.start + dur + 0.05, windows):
+            use, dur = rng.random() < speaker.beat_share, rng.uniform(*base.beat_seconds)
+            amp = speaker.beat_scale * rng.uniform(*base.beat_degrees)
+            side = _BEAT_SIDES[rng.integers(len(_BEAT_SIDES))]
+            if w.trigger is not None or not use or _overlaps(w.start - _BEAT_CLEARANCE_S,
+                                                             w.start + dur + _BEAT_CLEARANCE_S, windows):
                 continue
-            frames = slice(int(np.floor(w.start * fps)), int(np.ceil((w.start + dur) * fps)) + 1)
-            _add(angles, index, beat_offsets(t[frames] - w.start, dur, amp, side), frames)
+            frames = _frames(w.start, w.start + dur, fps)
+            _add(angles, index, beat_offsets(rig, base.beat_shape, t[frames] - w.start, dur, amp, side), frames)
+
+    by_name = {g.name: g for g in base.spontaneous}
+    for m in movements:
+        move = by_name[m.kind]
+        amp, jitter = rng.uniform(*base.amplitude), rng.uniform(-base.timing_jitter, base.timing_jitter)
+        frames = _frames(m.start, m.end, fps)
+        _add(angles, index, gesture_offsets(move, rig, (t[frames] - m.start) / move.seconds, amp, jitter), frames)
 
     for e in script.events:
-        amp = rng.uniform(*AMPLITUDE_RANGE)
-        jitter = rng.uniform(-TIMING_JITTER, TIMING_JITTER)
-        frames = slice(int(np.floor(e.start * fps)), int(np.ceil(e.end * fps)) + 1)
-        u = (t[frames] - e.start) / gesture_seconds
-        _add(angles, index, gesture_offsets(e.gesture, u, amp, jitter), frames)
+        gesture = gestures[e.gesture]
+        amp, jitter = rng.uniform(*base.amplitude), rng.uniform(-base.timing_jitter, base.timing_jitter)
+        frames = _frames(e.start, e.end, fps)
+        _add(angles, index, gesture_offsets(gesture, rig, (t[frames] - e.start) / gesture.seconds, amp, jitter),
+             frames)
 
-    noise = gaussian_filter1d(rng.standard_normal(angles.shape), NOISE_SMOOTH_SECONDS * fps, axis=0)
-    angles += noise * (NOISE_DEGREES / max(float(noise.std()), 1e-12))
+    noise = gaussian_filter1d(rng.standard_normal(angles.shape), base.noise_smooth_seconds * fps, axis=0)
+    angles += noise * (base.noise_degrees / max(float(noise.std()), 1e-12))
 
-    # Weight shift: the hips drift a centimetre or two and turn a little, slowly.
+    # Weight shift: the hips drift a centimetre or two and turn a little about the vertical, slowly.
     periods = rng.uniform(6.0, 12.0, size=3)
     phases = rng.uniform(0.0, 2.0 * np.pi, size=3)
-    drift = np.sin(2 * np.pi * t[:, None] / periods + phases)  # (F, 3)
-    root_position = np.stack([1.5 * drift[:, 0], HIPS_HEIGHT_CM + 0.3 * drift[:, 1], 1.0 * drift[:, 2]],
-                             axis=-1)
-    angles[:, index[ROOT], 2] += 2.0 * drift[:, 0]
+    shift = np.sin(2 * np.pi * t[:, None] / periods + phases)  # (F, 3)
+    root_position = np.stack([1.5 * shift[:, 0], rig.hips_height + 0.3 * shift[:, 1], 1.0 * shift[:, 2]], axis=-1)
+    angles[:, index[rig.root], rig.rotation_order.index("Y")] += 2.0 * shift[:, 0]
 
     values = np.empty((n_frames, skeleton.n_channels))
     for name, i in index.items():
         cols = skeleton.channel_slice(name)
-        if name == ROOT:
+        if name == rig.root:
             values[:, cols] = np.concatenate([root_position, angles[:, i]], axis=-1)
         else:
             values[:, cols] = angles[:, i]

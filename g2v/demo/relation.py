@@ -1,87 +1,113 @@
-"""Did a system learn the demo corpus's planted relation? A template detector for the planted gestures.
+"""Did a system learn a planted corpus's relation? A template detector for the planted gestures.
 
 Used by the evaluate stage on every system's motion (and on the ground truth, as the ceiling): for each
-trigger event of relation.json, take the motion over [onset, onset + gesture_seconds) in the 15
-canonical joints at the model's fps, and ask which planted gesture it is.
+trigger event of relation.json, take the motion from the word's onset over the planted gesture's own
+duration, in the 15 canonical joints at the model's fps, and ask which planted gesture it performs.
+Everything the detector knows comes from relation.json (version 2, schema in `g2v.demo.corpus`): the
+gestures' key poses and durations, the rig's rest pose of the canonical joints and their rotation orders.
+So it works for any spec, at any model fps and gesture length.
 
-Distance: d(W, T) = mean over the window's frames of the Frobenius norm of the whole-pose difference
-(all 15 x 3 x 3 entries together). A whole-pose norm, rather than a mean over joints, keeps a gesture
-that moves few joints (the nod) well above the small sway and noise spread over all joints.
+Templates: each gesture performed at amplitude 1 without jitter, sampled at the motion's own frame times
+after the onset (onsets fall anywhere in time, so frame k is compared with the gesture at k / fps - onset
+rather than with a template shifted by up to half a frame).
 
-Decision: the nearest template (each tried at lags of up to +-`max_lag_frames`, so a system that is a
-few frames early or late still counts), accepted only when its distance is below `accept_ratio` times
-that template's distance from standing still in the rest pose (its own first frame, held). With the
-default ratio 0.5 the motion must be nearer the gesture than half-way from rest.
+Distance: both the window and the template are taken relative to their own pose at the onset (the mean
+of the frames over the 0.1 s up to it): d(W, T) = mean over the window's frames of the Frobenius norm of
+(W_t - W_ref) - (T_t - T_ref), all 15 x 3 x 3 entries together. Relative, because speakers stand
+differently and drift (each clip has its own rest offsets and a slow posture walk): what a gesture is, is
+how the body moves from where it was, not where a nominal rest pose would be. A whole-pose norm, rather
+than a mean over joints, keeps a gesture that moves few joints (the nod) well above the small sway and
+noise spread over all joints.
 
-Calibration on the default demo corpus (seeds 0-2, 20 fps, motion read back from the BVH files): planted
-events score distance / rest-distance ratios of 0.12-0.2, except the nod, whose quick down-up is the
-most sensitive to the generator's timing jitter, at 0.35-0.37; windows at non-trigger times score
->= 0.93; the closest pair of templates (point, raise) is 0.73 of a rest distance apart. So 0.5 sits in
-a wide gap on both sides. The lag tolerance of +-3 frames keeps the ground truth at a rate of 1.0 up to
-3 frames of delay; at 8 frames (0.4 s) the rate is 0.
+Decision: the nearest template (each tried at lags of up to +-`LAG_SECONDS`, so a system that is a little
+early or late still counts), accepted only when its distance is below `ACCEPT_RATIO` times that
+template's distance from standing still (the motion held at its onset pose). With the default ratio 0.5
+the motion must be nearer the gesture than half-way from standing still.
 
-Everything here is plain numpy; templates come from the same gesture definitions the generator uses.
+Calibration (bench/planted_calibration.py: each spec's corpus generated, its motion read back from the
+written BVH files through the built-in joint map and resampled to 20 fps as preprocess does; ratio =
+distance / distance from standing still):
+- trinity (the default demo, 10 x 30 s, seeds 0-2, 331 events): planted events score 0.05-0.40 (median
+  0.15; the nod, smallest and quickest, is the highest), a ground-truth planted rate of 1.0 for each seed;
+  windows at idle times >= 0.91, at ordinary words (beats among them) >= 0.79, at the 29 spontaneous
+  movements >= 0.79 (noise-free: hands 0.82, face 0.84, adjust 0.99, all nearest chest or shrug); the
+  closest pair of templates (one performed perfectly, scored against another's) is point against raise,
+  0.73. Delaying the ground truth: 1.0 up to 0.15 s, 0.90 at 0.2 s, 0.72 at 0.3 s, 0.05 at 0.4 s, 0 at 0.5 s.
+So 0.5 sits in a wide gap on both sides.
+
+Everything here is plain numpy.
 """
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from g2v.demo.gestures import GESTURES, gesture_offsets
-from g2v.demo.rig import ROTATION_ORDER, rest_pose
+from g2v.demo.gestures import KeyTrack, key_track, track_offsets
+from g2v.demo.schema import check_relation
 from g2v.motion.rotations import euler_to_matrix
 from g2v.motion.skeleton import CANONICAL_JOINTS
 
-DEFAULT_GESTURE_SECONDS = 1.0
-MAX_LAG_FRAMES = 3
+LAG_SECONDS = 0.15
+REFERENCE_SECONDS = 0.1
 ACCEPT_RATIO = 0.5
 
+@dataclass(frozen=True)
+class Templates:
+    """The planted gestures of a relation over the 15 canonical joints, ready to sample at any times."""
 
-def gesture_templates(fps: float = 20.0,
-                      gesture_seconds: float = DEFAULT_GESTURE_SECONDS) -> dict[str, np.ndarray]:
-    """Noise-free planted gestures at amplitude 1: name -> (T, 15, 3, 3), T = round(gesture_seconds * fps).
+    names: tuple[str, ...]
+    seconds: Mapping[str, float]
+    tracks: Mapping[str, KeyTrack]      # joints named by canonical joint
+    rest: np.ndarray                    # (15, 3) rest angles (zero where the rig lacks the joint)
+    orders: tuple[str | None, ...]      # rotation order per canonical joint; None = identity
+
+    @classmethod
+    def from_relation(cls, relation: Mapping) -> Templates:
+        check_relation(relation)
+        canonical = relation["rig"]["canonical"]
+        source = {c: canonical[c]["joint"] for c in CANONICAL_JOINTS}
+        by_joint = {j: c for c, j in source.items() if j is not None}
+        rest = {c: np.asarray(canonical[c]["rest"], dtype=np.float64) for c in CANONICAL_JOINTS if source[c]}
+        tracks, seconds = {}, {}
+        for name, g in relation["gestures"].items():
+            keys = [(k["u"], {by_joint[j]: np.asarray(a, dtype=np.float64) for j, a in k["pose"].items()
+                              if j in by_joint}) for k in g["keys"]]
+            tracks[name] = key_track(keys, rest)
+            seconds[name] = float(g["seconds"])
+        rest15 = np.stack([rest.get(c, np.zeros(3)) for c in CANONICAL_JOINTS])
+        orders = tuple(canonical[c]["order"] if source[c] else None for c in CANONICAL_JOINTS)
+        return cls(tuple(relation["gestures"]), seconds, tracks, rest15, orders)
+
+    def sample(self, name: str, times: np.ndarray) -> np.ndarray:
+        """(n, 15, 3, 3) rotations of gesture `name` at `times` (n,) seconds after its onset (rest outside)."""
+        times = np.asarray(times, dtype=np.float64)
+        angles = np.broadcast_to(self.rest, (len(times), 15, 3)).copy()
+        index = {c: i for i, c in enumerate(CANONICAL_JOINTS)}
+        for joint, offset in track_offsets(self.tracks[name], times / self.seconds[name]).items():
+            angles[:, index[joint]] += offset
+        out = np.broadcast_to(np.eye(3), (len(times), 15, 3, 3)).copy()
+        for order in sorted({o for o in self.orders if o is not None}):
+            joints = [i for i, o in enumerate(self.orders) if o == order]
+            out[:, joints] = euler_to_matrix(angles[:, joints], order)
+        return out
+
+
+def gesture_templates(relation: Mapping, fps: float = 20.0) -> dict[str, np.ndarray]:
+    """Noise-free planted gestures at amplitude 1: name -> (T, 15, 3, 3), T = round(seconds * fps).
 
     Frame i is at time i / fps after the onset; joints in CANONICAL_JOINTS order; frame 0 is the rest pose.
     """
-    n = int(round(gesture_seconds * fps))
+    t = Templates.from_relation(relation)
+    return {name: t.sample(name, np.arange(_n_frames(t.seconds[name], fps)) / fps) for name in t.names}
+
+
+def _n_frames(seconds: float, fps: float) -> int:
+    n = int(round(seconds * fps))
     if n < 1:
-        raise ValueError(f"gesture_seconds * fps = {gesture_seconds} * {fps} gives no frames")
-    u = np.arange(n) / (gesture_seconds * fps)
-    rest = rest_pose()
-    out = {}
-    for name in GESTURES:
-        offsets = gesture_offsets(name, u)
-        angles = np.zeros((n, len(CANONICAL_JOINTS), 3))  # (T, 15, 3) as (z, x, y)
-        for j, joint in enumerate(CANONICAL_JOINTS):
-            angles[:, j] = rest.get(joint, np.zeros(3)) + offsets.get(joint, np.zeros((n, 3)))
-        out[name] = euler_to_matrix(angles, ROTATION_ORDER)
-    return out
-
-
-def _stack(templates: Mapping[str, np.ndarray]) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """Names, templates flattened (G, T, 135), and each one's distance from its held rest pose (G,)."""
-    names = list(templates)
-    if not names:
-        raise ValueError("no templates given")
-    shapes = {np.shape(templates[n]) for n in names}
-    if len(shapes) != 1 or len(next(iter(shapes))) != 4 or next(iter(shapes))[1:] != (15, 3, 3):
-        raise ValueError(f"templates must all be (T, 15, 3, 3) of one length T, got shapes {sorted(shapes)}")
-    flat = np.stack([np.asarray(templates[n], dtype=np.float64).reshape(-1, 135) for n in names])
-    rest_distance = np.linalg.norm(flat - flat[:, :1], axis=-1).mean(axis=-1)
-    if np.any(rest_distance <= 0):
-        raise ValueError("a template never leaves its first pose: it cannot be told from standing still")
-    return names, flat, rest_distance
-
-
-def onset_distances(rotations: np.ndarray, onset_seconds: float, templates: Mapping[str, np.ndarray],
-                    fps: float, max_lag_frames: int = MAX_LAG_FRAMES) -> dict[str, float] | None:
-    """Each template's distance from the motion at an onset (best lag); None if the onset is past the end.
-
-    A window running past the last frame holds the last frame, as a system's output may end early.
-    """
-    names, flat, _ = _stack(templates)
-    return _distances(_frames(rotations), onset_seconds, flat, fps, max_lag_frames, names)
+        raise ValueError(f"a gesture of {seconds} s at {fps} fps has no frames")
+    return n
 
 
 def _frames(rotations: np.ndarray) -> np.ndarray:
@@ -92,37 +118,61 @@ def _frames(rotations: np.ndarray) -> np.ndarray:
     return rotations.reshape(len(rotations), -1)
 
 
-def _distances(frames: np.ndarray, onset_seconds: float, flat: np.ndarray, fps: float,
-               max_lag_frames: int, names: list[str]) -> dict[str, float] | None:
-    n_frames, n = len(frames), flat.shape[1]
-    start = int(round(onset_seconds * fps))
-    if start >= n_frames or start + n <= 0:
+def _scores(frames: np.ndarray, onset: float, templates: Templates, fps: float,
+            lag_seconds: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per template: best distance over the lags, and that template's distance from standing still.
+
+    None if the onset is past the motion's end. A window running past the last frame holds the last frame
+    (a system's output may end early), one starting before the first holds the first.
+    """
+    n_frames = len(frames)
+    k0 = int(round(onset * fps))
+    if k0 >= n_frames:
         return None
-    lags = np.arange(-max_lag_frames, max_lag_frames + 1)
-    index = np.clip(start + lags[:, None] + np.arange(n)[None, :], 0, n_frames - 1)  # (L, T)
-    windows = frames[index]  # (L, T, 135)
-    d = np.linalg.norm(windows[:, None] - flat[None], axis=-1).mean(axis=-1)  # (L, G)
-    return dict(zip(names, d.min(axis=0).tolist()))
+    r = max(1, int(round(REFERENCE_SECONDS * fps)))
+    max_lag = int(round(lag_seconds * fps))
+    lags = np.arange(-max_lag, max_lag + 1)
+    best, still = [], []
+    for name in templates.names:
+        n = _n_frames(templates.seconds[name], fps)
+        steps = np.arange(-r, n)                                       # reference frames, then the window
+        T = templates.sample(name, (k0 + steps) / fps - onset).reshape(len(steps), -1)
+        dT = T[r:] - T[:r + 1].mean(axis=0)                            # (n, 135)
+        index = np.clip(k0 + lags[:, None] + steps[None, :], 0, n_frames - 1)  # (L, r + n)
+        W = frames[index]                                              # (L, r + n, 135)
+        dW = W[:, r:] - W[:, :r + 1].mean(axis=1, keepdims=True)       # (L, n, 135)
+        best.append(np.linalg.norm(dW - dT[None], axis=-1).mean(axis=-1).min())
+        still.append(np.linalg.norm(dT, axis=-1).mean())
+    return np.array(best), np.array(still)
 
 
-def classify_onsets(rotations: np.ndarray, onsets_seconds: Sequence[float],
-                    templates: Mapping[str, np.ndarray], fps: float, *,
-                    max_lag_frames: int = MAX_LAG_FRAMES, accept_ratio: float = ACCEPT_RATIO) -> list[str | None]:
+def onset_ratios(rotations: np.ndarray, onset_seconds: float, templates: Templates, fps: float,
+                 lag_seconds: float = LAG_SECONDS) -> dict[str, float] | None:
+    """Each template's distance at an onset (best lag) / its distance from standing still; None past the end."""
+    scores = _scores(_frames(rotations), float(onset_seconds), templates, fps, lag_seconds)
+    if scores is None:
+        return None
+    d, still = scores
+    return dict(zip(templates.names, (d / still).tolist()))
+
+
+def classify_onsets(rotations: np.ndarray, onsets_seconds: Sequence[float], templates: Templates, fps: float, *,
+                    lag_seconds: float = LAG_SECONDS, accept_ratio: float = ACCEPT_RATIO) -> list[str | None]:
     """For each onset, the planted gesture the motion (F, 15, 3, 3) at `fps` performs there, or None.
 
-    None when the nearest template is not within `accept_ratio` of its rest distance (module docstring),
-    or when the onset lies past the end of the motion.
+    None when the nearest template is not within `accept_ratio` of its distance from standing still
+    (module docstring), or when the onset lies past the end of the motion.
     """
     frames = _frames(rotations)
-    names, flat, rest_distance = _stack(templates)
     out: list[str | None] = []
     for onset in onsets_seconds:
-        d = _distances(frames, float(onset), flat, fps, max_lag_frames, names)
-        if d is None:
+        scores = _scores(frames, float(onset), templates, fps, lag_seconds)
+        if scores is None:
             out.append(None)
             continue
-        best = min(names, key=d.__getitem__)
-        out.append(best if d[best] < accept_ratio * rest_distance[names.index(best)] else None)
+        d, still = scores
+        k = int(np.argmin(d))
+        out.append(templates.names[k] if d[k] < accept_ratio * still[k] else None)
     return out
 
 
@@ -139,7 +189,7 @@ def planted_rate(rotations_by_clip: Mapping[str, np.ndarray], relation: Mapping,
     missing = [c for c in clips if c not in rotations_by_clip]
     if missing:
         raise ValueError(f"no motion given for clips {missing}")
-    templates = gesture_templates(fps, float(relation["gesture_seconds"]))
+    templates = Templates.from_relation(relation)
     wanted = set(clips)
     events = [e for e in relation["events"] if e["clip"] in wanted]
     hits: dict[str, list[bool]] = {}

@@ -67,7 +67,7 @@ def _notes(metrics: pd.DataFrame, info: ReportInfo) -> list[str]:
                      f"{100 * info.truth_token_agreement:.1f} % of the test chunks (the two paths differ only by "
                      "float rounding).")
     if "planted_rate" in set(metrics["metric"]):
-        lines.append("- Planted rate (demo corpus only): share of trigger words at which the motion performs the "
+        lines.append("- Planted rate (planted corpora only: the demo, or a folder with relation.json): share of trigger words at which the motion performs the "
                      "gesture the corpus planted there (g2v/demo/relation.py; the ground truth is the ceiling).")
     lines.append(f"- {system_label(GROUND_TRUTH)} is the reference row: its Hellinger distances, FGD and "
                  "diversity are 0 and its BLEU-4 is 1 by construction.")

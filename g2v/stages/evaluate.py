@@ -1,6 +1,6 @@
 """evaluate: objective metrics of every system on the test clips, and the report (the paper's Table I).
 
-Reads:  ingest (clips.parquet, words.parquet, skeletons.json, relation.json for the demo corpus), preprocess
+Reads:  ingest (clips.parquet, words.parquet, skeletons.json, relation.json for a planted corpus), preprocess
         (frames.parquet, clips.parquet, standardiser.npz, joint_map.json), dae (model.pt or disabled.json),
         vqvae (model.pt), chunk (chunks.parquet: to check the tokens), the systems generate (as "proposed"), baseline_bt, baseline_mean, baseline_random
         (poses.parquet each, g2v/systems.py), fgd_extractor (model.pt); training curves (curve.parquet) of dae,

@@ -1,12 +1,15 @@
 """ingest: a corpus folder (or the generated demo corpus) -> clips, words and raw motion tables.
 
-Reads:  params `data`; the corpus's BVH and transcript files (hashed by content for the key).
+Reads:  params `data`; the corpus's BVH and transcript files and its relation.json if any (hashed by content
+        for the key).
 Writes: clips.parquet   clip, split, motion_file, motion_sha256, transcript_file, transcript_sha256, fps, frames,
                         duration, skeleton, n_words
         words.parquet   clip, word, norm, start, end (seconds; one row per normalised word)
         motion/<clip>.parquet  one float64 column per BVH channel ("Joint.Channel"), the file's values
         skeletons.json  skeleton id -> joints (name, parent, offset, channels, end site)
-        demo_corpus/, relation.json   only for the demo corpus: the generated files and the planted relation
+        demo_corpus/    only for the built-in demo corpus: the generated files (spec data.demo.spec)
+        relation.json   only for a planted corpus (the built-in demo, or a folder holding a relation.json
+                        written by g2v.demo): the planted relation, checked against the clips
 """
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from g2v.corpus import ClipFiles, assign_splits, corpus_root, list_clips, patterns
+from g2v.corpus import PLANTED_RELATION, ClipFiles, assign_splits, corpus_root, list_clips, patterns
 from g2v.errors import InputError, ParamError
 from g2v.motion.bvh import read_bvh
 from g2v.motion.table import skeleton_id, skeleton_to_dict, write_motion_table
@@ -41,27 +44,52 @@ def _problem(policy: str, what: str, message: str) -> None:
     warnings.warn(f"{what}: {message}", stacklevel=2)
 
 
-def _demo_corpus(data: dict, out: Path) -> tuple[Path, dict]:
+def _demo_corpus(data: dict, out: Path) -> tuple[Path, str]:
+    """Generate the built-in demo corpus (spec data.demo.spec) under `out`; its folder and layout."""
     from g2v.demo.corpus import generate_demo_corpus
+    from g2v.demo.specs import get_spec
 
     demo = data["demo"]
+    spec = get_spec(str(demo.get("spec", "trinity")))
+    fps = demo.get("fps", "auto")
+    if isinstance(fps, str) and fps != "auto":
+        raise ParamError(f"data.demo.fps: expected auto or a number, got {fps!r}")
     root = out / "demo_corpus"
     root.mkdir()
-    relation = generate_demo_corpus(root, n_clips=int(demo["n_clips"]), clip_seconds=float(demo["clip_seconds"]),
-                                    fps=float(demo["fps"]), seed=int(demo["seed"]))
-    shutil.copyfile(root / "relation.json", out / "relation.json")
-    return root, relation
+    generate_demo_corpus(root, spec=spec, n_clips=int(demo["n_clips"]),
+                         clip_seconds=float(demo["clip_seconds"]),
+                         fps=None if fps == "auto" else float(fps), seed=int(demo["seed"]))
+    return root, spec.layout
+
+
+def _planted_relation(root: Path, clips: list[str]) -> dict | None:
+    """A planted corpus's relation.json (see g2v.demo.corpus), checked against the corpus's clips; or None."""
+    from g2v.demo.schema import check_relation
+
+    path = root / PLANTED_RELATION
+    if not path.is_file():
+        return None
+    try:
+        relation = json.loads(path.read_text(encoding="utf-8"))
+        check_relation(relation, clips)
+    except ValueError as e:  # json.JSONDecodeError is a ValueError too
+        raise InputError(path, str(e)) from None
+    return relation
 
 
 def run(ctx) -> dict:
     data = dict(ctx.params["data"])
     root = corpus_root(data)
-    relation = None
-    if root is None:
-        root, relation = _demo_corpus(data, ctx.out)
-        data = {**data, "layout": "trinity", "motion_glob": "", "transcript_glob": ""}
+    demo = root is None
+    if demo:
+        root, layout = _demo_corpus(data, ctx.out)
+        data = {**data, "layout": layout, "motion_glob": "", "transcript_glob": ""}
     clip_files: list[ClipFiles] = list_clips(data, root)
     _, _, fmt = patterns(data, root)
+    relation = _planted_relation(root, [c.clip for c in clip_files])
+    if relation is not None:
+        # Evaluate reads it from here for the built-in demo and a planted corpus folder alike.
+        shutil.copyfile(root / PLANTED_RELATION, ctx.out / PLANTED_RELATION)
     splits = assign_splits([c.clip for c in clip_files], data["val"], data["test"])
 
     (ctx.out / "motion").mkdir()
@@ -102,4 +130,5 @@ def run(ctx) -> dict:
     ctx.table("clips", clips[["clip", "split", "fps", "frames", "duration", "n_words"]].to_dict("records"))
     return {"clips": len(clips), "train": counts.get("train", 0), "val": counts.get("val", 0),
             "test": counts.get("test", 0), "words": len(words),
-            "minutes": round(float(clips["duration"].sum()) / 60, 2), "demo": relation is not None}
+            "minutes": round(float(clips["duration"].sum()) / 60, 2), "demo": demo,
+            "planted_events": 0 if relation is None else len(relation["events"])}
