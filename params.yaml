@@ -15,10 +15,11 @@ data:
   missing_transcript: error  # error | warn: a clip without a transcript (warn: kept, with no words)
   transcript_overrun: warn   # error | warn: words ending after the motion does
   demo:                      # the demo corpus (used when `corpus` is empty)
-    spec: trinity            # trinity (Trinity-like rig, 59.94 fps, JSON) | studio (62-joint b_ rig, XYZ, 30 fps, TSV)
+    spec: trinity            # trinity (Trinity-like rig, 59.94 fps, JSON) | studio (63-joint b_ rig, XYZ, 30 fps, TSV)
     n_clips: 10              # the last ones are the test clips TestSeq001... (2 for trinity, 3 for studio)
     clip_seconds: 30.0
     fps: auto                # motion fps written; auto = the spec's own
+    variability: 1.0         # scales speaker differences, posture drift, spontaneous moves (0 = one still speaker)
     seed: 0
 
 preprocess:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ from g2v.demo.spec import LAYOUTS
 from g2v.demo.specs import get_spec
 from g2v.motion.bvh import read_bvh
 from g2v.motion.resample import resample_rotations
-from g2v.motion.skeleton import guess_joint_map, resolve_joint_map, select_rotations
+from g2v.motion.skeleton import MissingJointWarning, guess_joint_map, resolve_joint_map, select_rotations
 from g2v.text.transcripts import read_transcript
 
 
@@ -33,7 +34,9 @@ def read_back(root: Path, fps: float) -> dict[str, np.ndarray]:
     for path in sorted(root.rglob("*.bvh")):
         motion = read_bvh(path)
         names = motion.skeleton.names
-        joint_map = resolve_joint_map(names, guess_joint_map(names, path), path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MissingJointWarning)  # the twh map has no Neck1, as it says
+            joint_map = resolve_joint_map(names, guess_joint_map(names, path), path)
         out[path.stem] = resample_rotations(select_rotations(motion.rotations(), names, joint_map), motion.fps, fps)
     return out
 

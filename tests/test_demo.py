@@ -4,10 +4,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.ndimage import median_filter
 
 from g2v.demo.corpus import clip_names, generate_demo_corpus, relation_of
 from g2v.demo.gestures import gesture_offsets
@@ -18,7 +20,8 @@ from g2v.demo.specs import SPECS, get_spec
 from g2v.errors import ParamError
 from g2v.motion.bvh import read_bvh
 from g2v.motion.resample import resample_rotations
-from g2v.motion.skeleton import CANONICAL_JOINTS, guess_joint_map, resolve_joint_map, select_rotations
+from g2v.motion.skeleton import (CANONICAL_JOINTS, MissingJointWarning, guess_joint_map, resolve_joint_map,
+                                 select_rotations)
 from g2v.text.normalise import normalise_word
 from g2v.text.transcripts import read_transcript
 
@@ -45,7 +48,9 @@ def _read_back(root: Path, relation: dict, fps: float = FPS) -> dict[str, np.nda
     for path in sorted(root.rglob("*.bvh")):
         motion = read_bvh(path)
         names = motion.skeleton.names
-        joint_map = resolve_joint_map(names, guess_joint_map(names, path), path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MissingJointWarning)  # the twh map has no Neck1, as it says
+            joint_map = resolve_joint_map(names, guess_joint_map(names, path), path)
         R15 = select_rotations(motion.rotations(), names, joint_map)
         rotations[path.stem] = resample_rotations(R15, motion.fps, fps)
     return rotations
@@ -114,7 +119,9 @@ def test_layout_and_clip_names(corpus):
     assert json.loads((corpus.root / "relation.json").read_text()) == corpus.relation
     assert clip_names(1) == ["Recording_001"]
     assert clip_names(2) == ["Recording_001", "TestSeq001"]
-    assert clip_names(4, 3) == ["Recording_001", "TestSeq001", "TestSeq002", "TestSeq003"]
+    assert clip_names(3) == ["Recording_001", "Recording_002", "TestSeq001"]
+    assert clip_names(4, 3) == ["Recording_001", "Recording_002", "TestSeq001", "TestSeq002"]
+    assert clip_names(10, 3)[-4:] == ["Recording_007", "TestSeq001", "TestSeq002", "TestSeq003"]
 
 
 def test_relation_schema(corpus):
@@ -168,8 +175,15 @@ def test_bvh_files_read_back_with_the_rig_channels(corpus):
     assert all(j.channels == list(rig.rotation_channels) for j in sk.joints[1:])
     assert all(sk.rotation_order(j.name) == rig.rotation_order for j in sk.joints)
     assert guess_joint_map(sk.names) == rig.joint_map
-    jm = resolve_joint_map(sk.names, rig.joint_map)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        jm = resolve_joint_map(sk.names, rig.joint_map)
     assert dict(zip(jm.canonical, jm.source)) == dict(rig.canonical)
+    # Only a joint the rig lacks is reported missing (the studio rig's Neck1, like Talking With Hands').
+    missing = [c for c, j in rig.canonical.items() if j is None]
+    assert list(jm.missing) == missing
+    assert [str(w.message) for w in caught] == ([f"joint map '{rig.joint_map}' has no source for {missing}; "
+                                                 "identity rotations will be used there"] if missing else [])
     # Middle angles stay clear of the gimbal lock at +-90 degrees, amplitude, drift and noise included.
     middle = [sk.rotation_columns(j.name)[1] for j in sk.joints]
     assert np.abs(motion.values[:, middle]).max() < 80
@@ -253,6 +267,36 @@ def test_trinity_gestures_do_what_their_descriptions_say():
     np.testing.assert_allclose(face["RightHand"], rest["RightHand"], atol=1e-9)
     assert abs(hands["RightHand"][0]) < 10 and hands["RightHand"][2] > 20
     assert hands["RightHand"][1] < rest["Spine2"][1]
+
+
+def test_studio_gestures_do_what_their_descriptions_say():
+    s = get_spec("studio")
+    rest = _positions(s, {})
+    shoulder_y, head = rest["b_r_arm"][1], rest["b_head"]
+    # At rest the arms hang by the sides, wrists at hip height, and the figure is exactly symmetric.
+    assert rest["b_r_wrist"][1] < rest["b_spine1"][1] and rest["b_r_wrist"][0] < -15
+    for name in rest:
+        if "b_r_" in name:
+            np.testing.assert_allclose(rest[s.rig.twin(name)], rest[name] * [-1, 1, 1], atol=1e-9)
+    halt, expand, press = _at(s, "halt", 0.5), _at(s, "expand", 0.65), _at(s, "press", 0.5)
+    shake, wave = _at(s, "shake", 0.22), _at(s, "wave", 0.25)
+    assert halt["b_r_wrist"][2] > 40 and abs(halt["b_r_wrist"][1] - shoulder_y) < 15      # forward, shoulder high
+    assert halt["b_r_middle3"][1] > halt["b_r_wrist"][1] + 8                             # fingers up: palm out
+    np.testing.assert_allclose(halt["b_l_wrist"], rest["b_l_wrist"], atol=2.0)           # the left arm hangs
+    assert min(expand["b_r_wrist"][1], expand["b_l_wrist"][1]) > head[1] + 15            # both hands high ...
+    assert expand["b_l_wrist"][0] - expand["b_r_wrist"][0] > 90                         # ... and wide
+    assert press["b_r_wrist"][2] > 25 and press["b_l_wrist"][2] > 25                     # both hands in front
+    assert rest["b_root"][1] < press["b_r_wrist"][1] < shoulder_y - 20                  # below the chest
+    assert abs(press["b_r_middle3"][1] - press["b_r_wrist"][1]) < 10                    # palms flat
+    assert abs(shake["b_r_eye"][0] - rest["b_r_eye"][0]) > 3                             # the head turns
+    assert np.linalg.norm(shake["b_r_wrist"] - rest["b_r_wrist"]) < 1e-9
+    assert wave["b_r_wrist"][1] > shoulder_y and wave["b_r_middle3"][1] > wave["b_r_wrist"][1]  # hand up by
+    assert abs(wave["b_r_wrist"][0]) > 30                                                # the head, out
+    # Spontaneous movements: the right hand to the mouth, the left hand up by the head.
+    touch, scratch = _at(s, "touch", 0.5), _at(s, "scratch", 0.5)
+    assert np.linalg.norm(touch["b_r_middle3"] - (head + [0.0, 5.0, 10.0])) < 15
+    assert scratch["b_l_wrist"][1] > head[1] + 10 and scratch["b_l_wrist"][0] > 0
+    np.testing.assert_allclose(scratch["b_r_wrist"], rest["b_r_wrist"], atol=1e-9)
 
 
 @pytest.mark.parametrize("spec", sorted(SPECS))
@@ -383,6 +427,23 @@ def test_clips_are_spoken_by_different_speakers(corpus):
     assert np.std(medians, axis=0).max() > 1.5
 
 
+def test_variability_zero_is_one_still_speaker(tmp_path):
+    """data.demo.variability scales the between-clip and slow variability: at 0 every clip stands alike."""
+    def spread(variability: float) -> tuple[float, dict]:
+        out = tmp_path / f"v{variability}"
+        out.mkdir()
+        relation = generate_demo_corpus(out, n_clips=4, clip_seconds=20.0, variability=variability)
+        medians = [np.median(read_bvh(p).values[:, TRINITY.rig.skeleton().rotation_columns("RightArm")], axis=0)
+                   for p in sorted((out / "Motion").glob("*.bvh"))]
+        return float(np.std(medians, axis=0).max()), relation
+
+    still, relation = spread(0.0)
+    assert still < 0.5 and relation["spontaneous"] == []
+    assert spread(1.0)[0] > 3 * still
+    with pytest.raises(ParamError, match="variability"):
+        generate_demo_corpus(tmp_path, variability=-1.0)
+
+
 def test_posture_drifts_slowly(tmp_path):
     """The OU walk adds slow wandering: 10-s means of the head's angles vary far more than without it."""
     def block_spread(spec) -> float:
@@ -395,7 +456,7 @@ def test_posture_drifts_slowly(tmp_path):
         blocks = head[:len(head) // n * n].reshape(-1, n, 3).mean(axis=1)
         return float(blocks.std(axis=0).max())
 
-    still = dataclasses.replace(TRINITY, base=dataclasses.replace(TRINITY.base, drift={}))
+    still = dataclasses.replace(TRINITY, base=dataclasses.replace(TRINITY.base, drift_scale=0.0))
     assert block_spread(TRINITY) > 2 * block_spread(still)
 
 
@@ -408,7 +469,8 @@ def test_beats_move_the_forearms_while_words_are_spoken(corpus):
     joint = spec.rig.canonical["RightForeArm"]
     flex = int(np.argmax(np.abs(spec.base.beat_shape[joint])))  # the channel a beat moves most
     elbow = motion.values[:, motion.skeleton.rotation_columns(joint)[flex]]
-    elbow = np.abs(elbow - np.median(elbow))
+    # Against a moving median of 1.5 s, so the slow drift and the speaker's posture do not count.
+    elbow = np.abs(elbow - median_filter(elbow, size=int(1.5 * motion.fps), mode="nearest"))
     table = read_transcript(corpus.root / text_dir / f"Recording_001{suffix}")
     speaking = np.zeros_like(t, dtype=bool)
     for s, e in zip(table["start"], table["end"]):

@@ -261,3 +261,34 @@ def test_hist_bin_width_reruns_only_evaluate(built_store, store_copy):
     stale = {s for s, r in rows.items() if not r["up_to_date"]}
     assert "evaluate" in stale and stale - stale_base <= {"evaluate"}
     assert any("evaluate.hist_bin_width: 1.0 -> 0.5" in r for r in rows["evaluate"]["reasons"])
+
+
+def test_a_planted_corpus_folder_is_evaluated_like_the_built_in_demo(faked, tmp_path):
+    """A planted corpus written to a folder (as bench/quality.py does) brings its relation.json through ingest to
+    evaluate: the built-in tiny demo's own files, read as a user corpus, give the same planted figures."""
+    import shutil
+
+    from g2v.engine.runner import run_stages
+    from g2v.engine.session import open_plan
+
+    ctx = faked["ctx"]
+    corpus = tmp_path / "corpus"
+    shutil.copytree(ctx.input("ingest") / "demo_corpus", corpus)
+    plan = open_plan(TINY, [f"data.corpus={corpus}"], tmp_path / "store", until="preprocess")
+    run_stages(plan)
+    ingest, preprocess = (plan.store.path(s, plan.key(s)) for s in ("ingest", "preprocess"))
+    assert (ingest / "relation.json").read_bytes() == (ctx.input("ingest") / "relation.json").read_bytes()
+    assert not (ingest / "demo_corpus").exists()
+    out = tmp_path / "out"
+    out.mkdir()
+    params = {**ctx.params, "evaluate": {**ctx.params["evaluate"], "video": False}}
+    run = StageContext(stage="evaluate", key="x", params=params,
+                       inputs={**ctx.inputs, "ingest": ingest, "preprocess": preprocess}, out=out, runtime=ctx.runtime)
+    evaluate.run(run)
+    mine = json.loads((out / "metrics.json").read_text())["planted"]
+    theirs = json.loads((faked["out"] / "metrics.json").read_text())["planted"]
+    assert mine == theirs
+    # The made-up proposed system is the truth itself: the planted gestures are all there.
+    assert mine["ground_truth"]["n_events"] > 0 and mine["ground_truth"]["rate"] >= 0.95
+    assert mine["proposed"]["rate"] == mine["ground_truth"]["rate"]
+    assert "Planted" in (out / "report.md").read_text()

@@ -177,3 +177,96 @@ def _expect_clean_failure(tmp_path: Path, corpus: Path, name: str, line: bool, m
         assert match in message
     assert not plan.store.path("ingest", plan.key("ingest")).exists()
     assert not list((plan.store.root / "ingest").glob(".tmp-*"))
+
+
+# --- planted corpora written to a folder (g2v.demo) -------------------------------------------------------------
+
+def _studio(root: Path) -> dict:
+    from g2v.demo.corpus import generate_demo_corpus
+
+    root.mkdir()
+    return generate_demo_corpus(root, spec="studio", n_clips=3, clip_seconds=20.0)
+
+
+def test_studio_corpus_reads_back_through_ingest_and_preprocess(tmp_path):
+    """The second planted spec as a user corpus: GENEA 2022 layout found by itself, 30 fps, 63 joints in XYZ
+    order read from the file, the twh map picked (no Neck1), and its relation.json passed on; the ground truth
+    as preprocess leaves it shows every planted gesture to the detector."""
+    from g2v.demo.relation import planted_rate
+    from g2v.systems import ground_truth, load_corpus_context
+
+    corpus = tmp_path / "studio"
+    relation = _studio(corpus)
+    plan = open_plan(TINY, [f"data.corpus={corpus}", "data.val=0"], tmp_path / "store", until="preprocess")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the twh map's missing Neck1
+        run_stages(plan)
+    ing, pre = (plan.store.path(s, plan.key(s)) for s in ("ingest", "preprocess"))
+    clips = pd.read_parquet(ing / "clips.parquet").set_index("clip")
+    assert list(clips.index) == ["Recording_001", "Recording_002", "TestSeq001"]
+    assert list(clips["split"]) == ["train", "train", "test"]
+    assert np.allclose(clips["fps"], 30.0) and list(clips["frames"]) == [600] * 3
+    assert list(clips["transcript_file"]) == [f"tsv/{c}.tsv" for c in clips.index]
+    (skeleton,) = json.loads((ing / "skeletons.json").read_text()).values()
+    assert len(skeleton["joints"]) == 63 and skeleton["joints"][0]["name"] == "b_root"
+    assert all(j["channels"][-3:] == ["Xrotation", "Yrotation", "Zrotation"] for j in skeleton["joints"])
+    words = pd.read_parquet(ing / "words.parquet")
+    said = words[words["norm"].isin(relation["triggers"])]
+    assert sorted(zip(said["clip"], said["start"].round(3))) == \
+        sorted((e["clip"], e["start"]) for e in relation["events"])
+    assert json.loads((ing / "relation.json").read_text()) == relation
+    (jm,) = json.loads((pre / "joint_map.json").read_text())["maps"].values()
+    assert jm["name"] == "twh" and jm["missing"] == ["Neck1"]
+    assert pd.read_parquet(pre / "clips.parquet")["frames"].tolist() == [400] * 3
+    context = load_corpus_context(ing, pre)
+    truth = ground_truth(pre, context, list(clips.index))
+    assert planted_rate(truth, relation, 20.0)["rate"] >= 0.95
+
+
+def test_a_relation_json_is_hashed_with_the_corpus_and_checked_against_its_clips(tmp_path):
+    from g2v.engine.plan import status
+
+    corpus = tmp_path / "studio"
+    relation = _studio(corpus)
+    overrides = [f"data.corpus={corpus}", "data.val=0"]
+    plan = open_plan(TINY, overrides, tmp_path / "store", until="ingest")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run_stages(plan)
+    edited = {**relation, "events": relation["events"][1:]}
+    (corpus / "relation.json").write_text(json.dumps(edited))
+    plan = open_plan(TINY, overrides, tmp_path / "store", until="ingest")
+    (row,) = [r for r in status(plan) if r["stage"] == "ingest"]
+    assert not row["up_to_date"] and any("raw files changed" in r for r in row["reasons"])
+    # Events of a clip the folder does not have: a clear input error, no artifact.
+    (corpus / "relation.json").write_text(json.dumps({**relation, "events": relation["events"]
+                                                      + [{**relation["events"][0], "clip": "Recording_099"}]}))
+    _expect_clean_failure(tmp_path, corpus, "relation.json", line=False, match="Recording_099")
+    (corpus / "relation.json").write_text(json.dumps({"version": 1, "events": []}))
+    _expect_clean_failure(tmp_path, corpus, "relation.json", line=False, match="version 1")
+
+
+def test_the_built_in_demo_can_be_the_studio_spec(tmp_path):
+    """data.demo.spec=studio: ingest generates the second spec as the built-in demo, in its own layout and fps;
+    data.demo.fps overrides the spec's rate, and a word there is refused."""
+    from g2v.errors import ParamError
+
+    plan = open_plan(TINY, ["data.demo.spec=studio"], tmp_path / "store", until="ingest")
+    run_stages(plan)
+    ing = plan.store.path("ingest", plan.key("ingest"))
+    assert (ing / "demo_corpus" / "bvh").is_dir() and (ing / "demo_corpus" / "tsv").is_dir()
+    relation = json.loads((ing / "relation.json").read_text())
+    assert relation["spec"] == "studio" and relation["fps"] == 30.0
+    clips = pd.read_parquet(ing / "clips.parquet")
+    # tiny_params.yaml: 4 clips of 12 s; the studio spec would hold out three, but two Recordings stay (one to
+    # train on, one to validate).
+    assert list(clips["clip"]) == ["Recording_001", "Recording_002", "TestSeq001", "TestSeq002"]
+    assert list(clips["split"]) == ["val", "train", "test", "test"]
+    assert np.allclose(clips["fps"], 30.0) and (clips["n_words"] > 10).all()
+    plan = open_plan(TINY, ["data.demo.spec=studio", "data.demo.fps=25"], tmp_path / "store", until="ingest")
+    run_stages(plan)
+    clips = pd.read_parquet(plan.store.path("ingest", plan.key("ingest")) / "clips.parquet")
+    assert np.allclose(clips["fps"], 25.0)
+    for bad, match in (("data.demo.fps=fast", "auto or a number"), ("data.demo.spec=nope", "trinity | studio")):
+        with pytest.raises((ParamError, StageError), match=match):
+            execute(open_plan(TINY, [bad], tmp_path / "store", until="ingest"), "ingest")

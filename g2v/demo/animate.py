@@ -2,12 +2,12 @@
 
 Everything is built as Euler angles per joint in the rig's channel order, in degrees, and added:
 
-- rest pose (the rig's), shifted per clip by the speaker's own posture (`Speaker.rest`, a few degrees
-  per joint of `BaseMotion.speaker`), so that no two clips stand quite alike;
+- rest pose (the rig's), shifted per clip by the speaker's own posture (`Speaker.rest`), so that no two
+  clips stand quite alike;
 - idle sway: two slow sinusoids (periods 3.5-9 s, random phases) per channel of `BaseMotion.sway`,
   scaled per speaker;
-- posture drift: an Ornstein-Uhlenbeck walk per channel of `BaseMotion.drift` (stationary std of a few
-  degrees, time constant `drift_seconds`), the slow wandering that sinusoids lack;
+- posture drift: an Ornstein-Uhlenbeck walk (time constant `drift_seconds`), the slow wandering that
+  sinusoids lack;
 - beats: on a speaker's share of the ordinary words, a 0.28-0.42 s flick (`beat_shape`: forearm and
   wrist) of one arm or both starting at the word's onset, at the speaker's own amplitude; never within
   0.15 s of a planted gesture or a spontaneous movement, so a planted gesture's window belongs to it;
@@ -18,12 +18,20 @@ Everything is built as Euler angles per joint in the rig's channel order, in deg
   to ~0.05 of the gesture length) but the onset and the end fixed;
 - noise on every channel: Gaussian, smoothed over ~40 ms so it looks like mocap jitter, not static.
 
+Posture (the speaker's offsets and the drift) moves along a few postural synergies, `BaseMotion.posture`:
+each a pattern over joints (slouching bends the spine and lifts the head back, both shoulders rise
+together, ...) with its size in degrees. A speaker is a draw of N(0, `speaker_scale` x size) per
+synergy, the drift an OU walk per synergy with stationary std `drift_scale` x size, both on top of a
+small independent offset per joint and channel (`speaker_jitter`). People's postures vary along a few
+such directions, not along every joint at once; a frame-level autoencoder of 40 dimensions can follow
+them, as it follows real motion.
+
 The root carries a slow weight shift (position and turn about Y); preprocessing zeroes the root anyway.
 """
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
@@ -43,10 +51,12 @@ class BaseMotion:
 
     sway: Mapping[str, Angles]             # peak sway per channel, degrees; right and centre joints
     beat_shape: Mapping[str, Angles]       # right joints: offset per degree of beat amplitude at the peak
-    drift: Mapping[str, float]             # joint -> stationary std of its OU walk, degrees; right and centre
-    speaker: Mapping[str, float]           # joint -> std of a clip's rest offset, degrees; both sides drawn
+    posture: Mapping[str, tuple[Mapping[str, Angles], float]]  # synergy -> (pattern, both sides; size, degrees)
     spontaneous: tuple[Gesture, ...] = ()
     spontaneous_per_minute: float = 0.0
+    speaker_scale: float = 1.0
+    speaker_jitter: float = 0.5             # degrees, per joint and channel of the posture synergies
+    drift_scale: float = 0.5
     drift_seconds: float = 12.0
     beat_share: tuple[float, float] = (0.35, 0.65)
     beat_scale: tuple[float, float] = (0.75, 1.25)
@@ -59,6 +69,27 @@ class BaseMotion:
     noise_smooth_seconds: float = 0.04
 
 
+    def scaled(self, variability: float) -> BaseMotion:
+        """The same base motion with its between-clip and slow variability scaled by `variability`.
+
+        1 is the spec's own; 0 leaves every clip the same speaker, without drift or spontaneous movements,
+        beats and sway at the middle of their ranges. For measuring how much of a result the variability
+        costs; the sway, beats, noise and the planted gestures' own jitter are kept.
+        """
+        if not variability >= 0:
+            raise ValueError(f"variability must be >= 0, got {variability!r}")
+
+        def narrow(lo_hi: tuple[float, float]) -> tuple[float, float]:
+            mid, half = (lo_hi[0] + lo_hi[1]) / 2, (lo_hi[1] - lo_hi[0]) / 2
+            return (mid - variability * half, mid + variability * half)
+
+        return replace(self, speaker_scale=self.speaker_scale * variability,
+                       speaker_jitter=self.speaker_jitter * variability, drift_scale=self.drift_scale * variability,
+                       spontaneous_per_minute=self.spontaneous_per_minute * variability,
+                       beat_share=narrow(self.beat_share), beat_scale=narrow(self.beat_scale),
+                       sway_scale=narrow(self.sway_scale))
+
+
 @dataclass(frozen=True)
 class Speaker:
     """One clip's speaker: posture offsets from the rig's rest, beat habits, sway strength."""
@@ -69,14 +100,25 @@ class Speaker:
     sway_scale: float
 
 
-def draw_speaker(rng: np.random.Generator, rig: Rig, base: BaseMotion) -> Speaker:
-    """A clip's speaker; the left side is drawn on its own, since nobody stands exactly symmetric."""
-    rest = {}
-    for name in sorted(base.speaker):
-        for joint in sorted({name, rig.twin(name)}):
-            rest[joint] = rng.normal(0.0, base.speaker[name], size=3)
-    return Speaker(rest, float(rng.uniform(*base.beat_share)), float(rng.uniform(*base.beat_scale)),
-                   float(rng.uniform(*base.sway_scale)))
+def _synergies(base: BaseMotion) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Joints the synergies move, their patterns (S, J, 3) and sizes (S,)."""
+    names = sorted(base.posture)
+    joints = sorted({j for n in names for j in base.posture[n][0]})
+    patterns = np.zeros((len(names), len(joints), 3))
+    for k, n in enumerate(names):
+        for j, angles in base.posture[n][0].items():
+            patterns[k, joints.index(j)] = angles
+    return joints, patterns, np.array([base.posture[n][1] for n in names], dtype=np.float64)
+
+
+def draw_speaker(rng: np.random.Generator, base: BaseMotion) -> Speaker:
+    """A clip's speaker: a weight per posture synergy, plus a little of each joint on its own."""
+    joints, patterns, sizes = _synergies(base)
+    weights = rng.normal(0.0, 1.0, size=len(sizes)) * sizes * base.speaker_scale  # (S,)
+    offsets = np.einsum("s,sjc->jc", weights, patterns) \
+        + rng.normal(0.0, base.speaker_jitter, size=(len(joints), 3))  # (J, 3)
+    return Speaker(dict(zip(joints, offsets)), float(rng.uniform(*base.beat_share)),
+                   float(rng.uniform(*base.beat_scale)), float(rng.uniform(*base.sway_scale)))
 
 
 def _sway(rng: np.random.Generator, rig: Rig, base: BaseMotion, t: np.ndarray) -> dict[str, np.ndarray]:
@@ -90,17 +132,16 @@ def _sway(rng: np.random.Generator, rig: Rig, base: BaseMotion, t: np.ndarray) -
     return out
 
 
-def _drift(rng: np.random.Generator, rig: Rig, base: BaseMotion, n_frames: int, fps: float) -> dict[str, np.ndarray]:
-    """An Ornstein-Uhlenbeck walk per channel, started from its stationary distribution."""
+def _drift(rng: np.random.Generator, base: BaseMotion, n_frames: int, fps: float) -> dict[str, np.ndarray]:
+    """An Ornstein-Uhlenbeck walk per posture synergy, started from its stationary distribution."""
+    joints, patterns, sizes = _synergies(base)
     a = float(np.exp(-1.0 / (fps * base.drift_seconds)))
-    out = {}
-    for name in sorted(base.drift):
-        for joint in sorted({name, rig.twin(name)}):
-            std = base.drift[name]
-            steps = rng.standard_normal((n_frames, 3)) * std * np.sqrt(1.0 - a * a)
-            steps[0] = rng.standard_normal(3) * std
-            out[joint] = lfilter([1.0], [1.0, -a], steps, axis=0)  # walk[k] = a walk[k-1] + steps[k]
-    return out
+    std = sizes * base.drift_scale  # (S,)
+    steps = rng.standard_normal((n_frames, len(sizes))) * std * np.sqrt(1.0 - a * a)
+    steps[0] = rng.standard_normal(len(sizes)) * std
+    walk = lfilter([1.0], [1.0, -a], steps, axis=0)  # (F, S): walk[k] = a walk[k-1] + steps[k]
+    offsets = np.einsum("fs,sjc->fjc", walk, patterns)  # (F, J, 3)
+    return {j: offsets[:, i] for i, j in enumerate(joints)}
 
 
 def _overlaps(a0: float, a1: float, spans: list[tuple[float, float]]) -> bool:
@@ -129,7 +170,7 @@ def animate_clip(script: ClipScript, movements: tuple[Movement, ...], speaker: S
     _add(angles, index, {n: np.broadcast_to(a, (n_frames, 3)) for n, a in rig.rest_pose().items()})
     _add(angles, index, {n: np.broadcast_to(a, (n_frames, 3)) for n, a in speaker.rest.items()})
     _add(angles, index, {n: speaker.sway_scale * v for n, v in _sway(rng, rig, base, t).items()})
-    _add(angles, index, _drift(rng, rig, base, n_frames, fps))
+    _add(angles, index, _drift(rng, base, n_frames, fps))
 
     windows = [(e.start, e.end) for e in script.events] + [(m.start, m.end) for m in movements]
     for words in script.sentences:

@@ -8,8 +8,8 @@
     both:       out_dir/relation.json       the planted relation and every planted event (schema below)
 
 Clips are named Recording_001, Recording_002, ... except the last `spec.n_test` (2 for trinity, 3 for
-studio), TestSeq001 ..., so the default params' test rule (``TestSeq*``) holds them out; a corpus
-always keeps at least one Recording.
+studio), TestSeq001 ..., so the default params' test rule (``TestSeq*``) holds them out; a small corpus
+keeps two Recordings (one to train on, one to validate), see `clip_names`.
 
 relation.json, version 2: everything `g2v.demo.relation` needs to detect the planted gestures of any
 spec, with times in seconds and angles in degrees:
@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -54,8 +55,12 @@ _TEXT_STREAM, _MOTION_STREAM, _DECK_STREAM, _SPEAKER_STREAM, _SPONTANEOUS_STREAM
 
 
 def clip_names(n_clips: int, n_test: int = 2) -> list[str]:
-    """Recording_001 ... for all but the last `n_test` clips (one Recording at least), then TestSeq001 ..."""
-    n_test = max(0, min(n_test, n_clips - 1))
+    """Recording_001 ... for all but the last `n_test` clips, then TestSeq001 ...
+
+    Two Recordings stay where there are three clips or more (one to train on, one for the default params'
+    validation clip), one otherwise.
+    """
+    n_test = max(0, min(n_test, n_clips - (2 if n_clips >= 3 else 1)))
     n_train = n_clips - n_test
     return [f"Recording_{i + 1:03d}" for i in range(n_train)] + [f"TestSeq{i + 1:03d}" for i in range(n_test)]
 
@@ -132,13 +137,19 @@ def _check_args(spec: CorpusSpec, n_clips: int, clip_seconds: float, fps: float)
 
 
 def generate_demo_corpus(out_dir: Path, *, spec: str | CorpusSpec = "trinity", n_clips: int = 10,
-                         clip_seconds: float = 30.0, fps: float | None = None, seed: int = 0) -> dict:
+                         clip_seconds: float = 30.0, fps: float | None = None, seed: int = 0,
+                         variability: float = 1.0) -> dict:
     """Write a planted corpus into `out_dir` (which must exist) and return its relation (relation.json).
 
-    `spec` names a built-in spec (``trinity``, ``studio``) or is a CorpusSpec; `fps` None = the spec's.
+    `spec` names a built-in spec (``trinity``, ``studio``) or is a CorpusSpec; `fps` None = the spec's;
+    `variability` scales the base motion's between-clip and slow variability (`BaseMotion.scaled`).
     """
     spec = get_spec(spec) if isinstance(spec, str) else spec
     fps = spec.fps if fps is None else float(fps)
+    if not (isinstance(variability, (int, float)) and variability >= 0):
+        raise ParamError(f"demo variability must be a number >= 0, got {variability!r}")
+    if variability != 1.0:
+        spec = replace(spec, base=spec.base.scaled(float(variability)))
     _check_args(spec, n_clips, clip_seconds, fps)
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
@@ -159,7 +170,7 @@ def generate_demo_corpus(out_dir: Path, *, spec: str | CorpusSpec = "trinity", n
         movements = place_spontaneous(np.random.default_rng([seed, k, _SPONTANEOUS_STREAM]), script.events,
                                       duration, moves, spec.base.spontaneous_per_minute,
                                       spec.speech.gesture_gap[0])
-        speaker = draw_speaker(np.random.default_rng([seed, k, _SPEAKER_STREAM]), spec.rig, spec.base)
+        speaker = draw_speaker(np.random.default_rng([seed, k, _SPEAKER_STREAM]), spec.base)
         values = animate_clip(script, movements, speaker, np.random.default_rng([seed, k, _MOTION_STREAM]), fps,
                               n_frames, spec.rig, spec.gestures, spec.base)
         write_bvh(out_dir / motion_dir / f"{clip}.bvh", skeleton, 1.0 / fps, values)

@@ -24,16 +24,20 @@ early or late still counts), accepted only when its distance is below `ACCEPT_RA
 template's distance from standing still (the motion held at its onset pose). With the default ratio 0.5
 the motion must be nearer the gesture than half-way from standing still.
 
-Calibration (bench/planted_calibration.py: each spec's corpus generated, its motion read back from the
-written BVH files through the built-in joint map and resampled to 20 fps as preprocess does; ratio =
-distance / distance from standing still):
-- trinity (the default demo, 10 x 30 s, seeds 0-2, 331 events): planted events score 0.05-0.40 (median
-  0.15; the nod, smallest and quickest, is the highest), a ground-truth planted rate of 1.0 for each seed;
-  windows at idle times >= 0.91, at ordinary words (beats among them) >= 0.79, at the 29 spontaneous
-  movements >= 0.79 (noise-free: hands 0.82, face 0.84, adjust 0.99, all nearest chest or shrug); the
-  closest pair of templates (one performed perfectly, scored against another's) is point against raise,
-  0.73. Delaying the ground truth: 1.0 up to 0.15 s, 0.90 at 0.2 s, 0.72 at 0.3 s, 0.05 at 0.4 s, 0 at 0.5 s.
-So 0.5 sits in a wide gap on both sides.
+Calibration (bench/planted_calibration.py: each spec's corpus generated for seeds 0-2, its motion read back
+from the written BVH files through the built-in joint map and resampled to 20 fps as preprocess does;
+ratio = distance / distance from standing still):
+- trinity (the default demo, 10 x 30 s, 331 events): planted events score 0.04-0.38 (median 0.13; the nod,
+  smallest and quickest, is the highest), a ground-truth planted rate of 1.0 for each seed; windows at
+  idle times >= 0.93, at ordinary words (beats among them) >= 0.79, at the 29 spontaneous movements
+  >= 0.80 (noise-free: hands 0.82, face 0.84, adjust 0.99, all nearest chest or shrug); the closest pair
+  of templates (one performed perfectly, scored against another's) is point against raise, 0.73.
+- studio (10 x 60 s, 613 events, rig without Neck1): planted events 0.07-0.40 (median 0.17; the head shake
+  highest), rate 1.0 for each seed; idle windows >= 0.89, ordinary words >= 0.89, the 79 spontaneous
+  movements >= 0.98 (noise-free: settle 1.01, scratch 1.07, touch 1.21); closest pair wave against expand,
+  0.98.
+So 0.5 sits in a wide gap on both sides. Delaying the ground truth: rate 1.0 up to 0.15 s (the lag
+tolerance), about 0.9 at 0.2 s, 0.7 at 0.3 s, <= 0.06 at 0.4 s and 0 at 0.5 s, for both specs.
 
 Everything here is plain numpy.
 """

@@ -55,6 +55,9 @@ class CorpusSpec:
         if clash:
             raise ValueError(f"spec {self.name}: spontaneous movements named like planted gestures: {sorted(clash)}")
         joints = set(self.rig.names)
+        named = set(self.base.sway) | set(self.base.beat_shape) | {j for p, _ in self.base.posture.values() for j in p}
+        if named - joints:
+            raise ValueError(f"spec {self.name}: base motion names unknown joints {sorted(named - joints)}")
         for g in list(self.gestures.values()) + list(self.base.spontaneous):
             for _, pose in g.absolute_keys(self.rig):
                 unknown = sorted(set(pose) - joints)

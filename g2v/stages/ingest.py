@@ -58,7 +58,8 @@ def _demo_corpus(data: dict, out: Path) -> tuple[Path, str]:
     root.mkdir()
     generate_demo_corpus(root, spec=spec, n_clips=int(demo["n_clips"]),
                          clip_seconds=float(demo["clip_seconds"]),
-                         fps=None if fps == "auto" else float(fps), seed=int(demo["seed"]))
+                         fps=None if fps == "auto" else float(fps), seed=int(demo["seed"]),
+                         variability=float(demo.get("variability", 1.0)))
     return root, spec.layout
 
 

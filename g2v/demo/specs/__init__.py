@@ -6,8 +6,8 @@ from g2v.errors import ParamError
 
 
 def _registry() -> dict[str, CorpusSpec]:
-    from g2v.demo.specs import trinity
-    specs = {s.name: s for s in (trinity.SPEC,)}
+    from g2v.demo.specs import studio, trinity
+    specs = {s.name: s for s in (trinity.SPEC, studio.SPEC)}
     for s in specs.values():
         s.check()
     return specs

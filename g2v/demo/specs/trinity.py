@@ -148,6 +148,28 @@ def _spontaneous() -> tuple[Gesture, ...]:
     )
 
 
+def _posture() -> dict:
+    """Postural synergies (pattern per degree, size in degrees): what speakers differ in and drift along."""
+    one_arm: Pose = {"RightArm": (-0.6, 0.0, 0.6), "RightForeArm": (0.0, 0.0, 1.0)}
+    return {
+        "slouch": ({"Spine1": (0.0, 1.0, 0.0), "Spine2": (0.0, 1.0, 0.0), "Spine3": (0.0, 1.0, 0.0),
+                    "Neck": (0.0, -1.0, 0.0), "Head": (0.0, -1.0, 0.0)}, 2.0),
+        "lean": ({"Spine": (1.0, 0.0, 0.0), "Spine1": (0.5, 0.0, 0.0), "Neck": (-0.8, 0.0, 0.0),
+                  "Head": (-0.5, 0.0, 0.0)}, 1.5),
+        "turn": ({"Spine2": (0.0, 0.0, 0.7), "Spine3": (0.0, 0.0, 0.7), "Neck": (0.0, 0.0, -0.5),
+                  "Head": (0.0, 0.0, -0.8)}, 1.5),
+        "head_pitch": ({"Neck": (0.0, 0.5, 0.0), "Head": (0.0, 1.0, 0.0)}, 2.5),
+        "head_yaw": ({"Neck": (0.0, 0.0, 0.5), "Head": (0.0, 0.0, 1.0)}, 3.0),
+        "head_roll": ({"Head": (1.0, 0.0, 0.0)}, 2.0),
+        "shoulders": (RIG.with_left_side({"RightShoulder": (-1.0, 0.0, 0.0)}), 2.0),   # both up or down
+        "arms_out": (RIG.with_left_side({"RightArm": (-1.0, 0.0, 0.0)}), 3.0),
+        "arms_forward": (RIG.with_left_side({"RightArm": (0.0, 0.0, 1.0)}), 3.0),
+        "elbows": (RIG.with_left_side({"RightForeArm": (0.0, 0.0, 1.0), "RightHand": (0.0, -0.3, 0.0)}), 4.0),
+        "right_arm": (one_arm, 3.0),
+        "left_arm": (_left(one_arm), 3.0),
+    }
+
+
 LEXICON = Lexicon(
     triggers={"there": "point", "everything": "sweep", "yes": "nod", "maybe": "shrug", "myself": "chest",
               "up": "raise"},
@@ -184,10 +206,7 @@ BASE = BaseMotion(
           "Spine3": (0.3, 0.3, 0.3), "Neck": (0.4, 0.6, 0.8), "Neck1": (0.3, 0.5, 0.6),
           "Head": (0.5, 0.8, 1.2), "RightArm": (0.5, 0.3, 0.5), "RightForeArm": (0.0, 0.0, 0.6)},
     beat_shape={"RightForeArm": (0.0, 0.0, 1.0), "RightHand": (0.0, -0.8, 0.0)},  # elbow flexes, wrist flicks
-    drift={"Spine1": 0.8, "Spine2": 0.8, "Spine3": 0.8, "Neck": 1.2, "Head": 1.5, "RightShoulder": 1.2,
-           "RightArm": 2.0, "RightForeArm": 2.0},
-    speaker={"Spine2": 1.0, "Spine3": 1.0, "Neck": 1.5, "Head": 2.0, "RightShoulder": 1.5, "RightArm": 2.5,
-             "RightForeArm": 3.0, "RightHand": 3.0},
+    posture=_posture(),
     spontaneous=_spontaneous(),
     spontaneous_per_minute=2.0,
 )
