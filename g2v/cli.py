@@ -149,7 +149,7 @@ def cmd_gc(args) -> int:
 
 def cmd_generate(args) -> int:
     from g2v.engine.session import open_plan
-    from g2v.generation import Generator, resolve_models, timed_words, utterance_to_bvh
+    from g2v.generation import Generator, resolve_models, timed_words, transcript_duration, utterance_to_bvh
     from g2v.systems import load_corpus_context
 
     if (args.text is None) == (args.transcript is None):
@@ -174,7 +174,7 @@ def cmd_generate(args) -> int:
         from g2v.text.transcripts import read_transcript, words_table
         table = words_table("input", read_transcript(args.transcript, args.format))
         words, starts, ends = table["norm"].tolist(), table["start"].tolist(), table["end"].tolist()
-        duration = (max(ends) if ends else 0.0) + 0.5
+        duration = transcript_duration(ends)
     if not words:
         raise ParamError("the input has no words")
     out = Path(args.out)

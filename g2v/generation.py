@@ -138,6 +138,11 @@ def timed_words(text: str, speaking_rate: float) -> tuple[list[str], list[float]
     return words, starts, ends, len(words) * step + 0.5
 
 
+def transcript_duration(ends: list[float]) -> float:
+    """How long the motion of timed words lasts: half a second past the last word's end."""
+    return (max(ends) if len(ends) else 0.0) + 0.5
+
+
 MODEL_STAGES = ("ingest", "preprocess", "dae", "vqvae", "chunk", "translator")
 
 
@@ -179,16 +184,29 @@ def resolve_models(store, key: str | None = None) -> dict[str, Path]:
     return {s: dirs[s] for s in MODEL_STAGES}
 
 
+def reference_clip(corpus) -> str:
+    """The clip whose skeleton (and mean root position) an utterance's BVH uses: the first test clip."""
+    return (corpus.test_clips() or sorted(corpus.clips))[0]
+
+
+def utterance_motion(gen: Generator, words: list[str], starts: list[float], ends: list[float], duration: float,
+                     params: dict) -> tuple[list[int], np.ndarray]:
+    """One utterance of `duration` seconds -> its tokens and rotations (n_frames, 15, 3, 3) at gen.fps, seeded
+    by params["seed"]; `params` is a generate section. `g2v generate` and `g2v serve` both come through here."""
+    n_frames = max(1, int(round(duration * gen.fps)))
+    return gen.motion(words, starts, ends, n_frames, gen=params, seed=params["seed"])
+
+
 def utterance_to_bvh(gen: Generator, corpus, words: list[str], starts: list[float], ends: list[float],
                      duration: float, out: Path, params: dict, clip: str | None = None) -> dict:
     """One utterance -> a BVH in the corpus skeleton (that of `clip`, by default the first test clip)."""
     from g2v.motion.bvh import write_bvh
     from g2v.systems import bvh_values
 
-    clip = clip or (corpus.test_clips() or sorted(corpus.clips))[0]
+    clip = clip or reference_clip(corpus)
     info = corpus.clip(clip)
-    n_frames = max(1, int(round(duration * gen.fps)))
-    tokens, R = gen.motion(words, starts, ends, n_frames, gen=params, seed=params["seed"])
+    tokens, R = utterance_motion(gen, words, starts, ends, duration, params)
+    n_frames = len(R)
     t0 = time.perf_counter()
     if clip not in gen.root_positions:
         gen.root_positions[clip] = corpus.mean_root_position(clip)
