@@ -185,6 +185,18 @@ def cmd_generate(args) -> int:
     return 0
 
 
+def cmd_serve(args) -> int:
+    from g2v.serve.server import ServeOptions, serve
+
+    if not 0 < args.port < 65536:
+        raise ParamError(f"--port {args.port}: expected a port number 1-65535")
+    if args.workers < 1:
+        raise ParamError(f"--workers {args.workers}: expected at least 1")
+    return serve(ServeOptions(store=args.store, host=args.host, port=args.port, params_file=args.params,
+                              overrides=args.overrides, key=args.key, workers=args.workers,
+                              max_seconds=args.max_seconds))
+
+
 def cmd_report(args) -> int:
     from g2v.report.tables import print_report
     plan = _open(args)
@@ -235,6 +247,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--key", help="a translator or generate artifact key (prefix); default: the last run's")
     _plan_args(p)
     p.set_defaults(func=cmd_generate)
+
+    from g2v.serve.server import DEFAULT_HOST, DEFAULT_MAX_SECONDS, DEFAULT_PORT
+    p = sub.add_parser("serve", help="a local HTTP service: an utterance in, motion out (JSON or BVH)")
+    p.add_argument("--host", default=DEFAULT_HOST,
+                   help=f"address to listen on (default: {DEFAULT_HOST}, this machine only; see the README "
+                        "before choosing another)")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"default: {DEFAULT_PORT}")
+    p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
+    p.add_argument("--params", metavar="FILE",
+                   help="serve the models these params train (default: the last run's); its generate section "
+                        "gives the defaults of each request")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one param (repeatable); outside generate.* it picks the run")
+    p.add_argument("--key", help="a translator or generate artifact key (prefix) instead")
+    p.add_argument("--workers", type=int, default=1,
+                   help="utterances computed at once (default: 1); the others wait in order")
+    p.add_argument("--max-seconds", type=float, default=DEFAULT_MAX_SECONDS,
+                   help=f"longest utterance answered (default: {DEFAULT_MAX_SECONDS:g} s)")
+    p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("report", help="the last evaluation's table and where its report is")
     _plan_args(p)

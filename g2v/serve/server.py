@@ -1,0 +1,104 @@
+"""`g2v serve`: choose a run's models, load them once, serve them with uvicorn until interrupted."""
+from __future__ import annotations
+
+import signal
+import sys
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the models' modules load torch: `g2v --help` and the parser must not pay for that
+    from g2v.serve.motion import MotionService
+
+LOOPBACK = ("127.0.0.1", "::1", "localhost")
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8765
+DEFAULT_MAX_SECONDS = 60.0
+# uvicorn answers 503 past this many open connections instead of queueing without end.
+MAX_CONNECTIONS = 64
+
+
+@dataclass
+class ServeOptions:
+    store: str | None = None
+    host: str = DEFAULT_HOST
+    port: int = DEFAULT_PORT
+    params_file: str | None = None
+    overrides: list[str] = field(default_factory=list)
+    key: str | None = None
+    workers: int = 1
+    max_seconds: float = DEFAULT_MAX_SECONDS
+
+
+def names_a_run(params_file: str | None, overrides: list[str]) -> bool:
+    """--params, or a --set outside the generate section, names a run: the one those params train. A --set of
+    generate.* only changes how the last run's models are used, as it does for `g2v generate`."""
+    return params_file is not None or any(o.split(".", 1)[0].strip() != "generate" for o in overrides)
+
+
+def load_service(opts: ServeOptions) -> "MotionService":
+    from g2v.engine.session import default_params_file, default_store
+    from g2v.engine.store import Store
+    from g2v.params import load_params
+    from g2v.serve.motion import MotionService
+
+    params = load_params(opts.params_file if opts.params_file is not None else default_params_file(),
+                         opts.overrides)
+    store = Store(opts.store or default_store())
+    key = opts.key
+    if key is None and names_a_run(opts.params_file, opts.overrides):
+        from g2v.engine.plan import build_plan
+        # Only keys are computed; like every g2v command this may refresh the store's .cache of file hashes.
+        key = build_plan(params, store, until="translator").stages["translator"].key
+        if not store.is_complete("translator", key):
+            raise FileNotFoundError(f"the translator these params train ({key[:8]}) is not in {store.root}: "
+                                    "train it with `g2v run full-pipeline --until translator` and the same "
+                                    "--params/--set")
+    return MotionService.load(store, key, params["generate"], opts.max_seconds)
+
+
+def serve(opts: ServeOptions) -> int:
+    import torch
+    import uvicorn
+
+    from g2v.serve.app import create_app
+
+    # One intra-op thread per utterance: a second only adds hand-offs between tiny GRU steps, and the
+    # parallelism the cores have goes to serving `workers` utterances at once instead.
+    torch.set_num_threads(1)
+    try:
+        service = load_service(opts)
+    except FileNotFoundError as e:
+        print(f"g2v: {e}", file=sys.stderr)
+        return 1
+    try:
+        app = create_app(service, workers=opts.workers)
+        server = uvicorn.Server(uvicorn.Config(
+            app, host=opts.host, port=opts.port, log_level="warning", access_log=False, lifespan="on",
+            limit_concurrency=MAX_CONNECTIONS, timeout_graceful_shutdown=5))
+        host = f"[{opts.host}]" if ":" in opts.host else opts.host
+        url = f"http://{host}:{opts.port}"
+        print(f"g2v serve: translator {service.models['translator'][:8]} at {service.gen.fps:g} fps, skeleton "
+              f"of {service.clip}, {opts.workers} worker(s); {url} (API docs: {url}/docs); Ctrl-C stops",
+              flush=True)
+        if opts.host not in LOOPBACK:
+            print(f"g2v serve: warning: listening on {opts.host}: anyone who can reach port {opts.port} of this "
+                  "machine can make motion (no authentication, no TLS), read the model keys and the skeleton, "
+                  "and keep the CPUs busy", file=sys.stderr, flush=True)
+        # uvicorn stops on SIGINT or SIGTERM, then raises the signal again for the previous handler. Made the
+        # same as Ctrl-C, a SIGTERM (systemd, docker stop) then ends through the `finally` below too, so the
+        # temporary directory goes, and the exit status says a clean stop.
+        previous = signal.signal(signal.SIGTERM, _interrupt)
+        try:
+            server.run()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+    finally:
+        service.close()
+    return 0
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
