@@ -207,6 +207,8 @@ BAD = [
     ("negative seed", {"text": "hi", "seed": -1}, {}, {}, 422, "seed"),
     ("seed too large", {"text": "hi", "seed": 2**40}, {}, {}, 422, "seed"),
     ("text not a string", {"text": 5}, {}, {}, 422, "text"),
+    ("seed a boolean", {"text": "hi", "seed": True}, {}, {}, 422, "seed: Input should be a valid integer"),
+    ("temperature a string", {"text": "hi", "temperature": "0.5"}, {}, {}, 422, "temperature"),
     ("body not an object", [1, 2], {}, {}, 422, "JSON object"),
     ("no body", None, {}, {}, 422, "JSON object"),
     ("malformed JSON", b'{"text": "hi"', {}, {}, 400, "not valid JSON"),

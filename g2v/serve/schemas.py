@@ -1,7 +1,8 @@
 """The bodies of `g2v serve`'s requests and answers. FastAPI checks requests against these and /docs shows them.
 
 Requests forbid unknown fields: a misspelt "temprature" would otherwise be dropped silently and the client
-would get motion made with settings it did not ask for.
+would get motion made with settings it did not ask for. They are strict about types for the same reason: a
+seed of true or "3", or a temperature of "0.5", is a client's bug to report, not to guess at.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ TEMPERATURE_MIN, TEMPERATURE_MAX = 0.01, 100.0
 
 
 class TimedWord(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     word: str = Field(description="the word as spoken; normalised as transcripts are (case, punctuation)")
     start: float = Field(allow_inf_nan=False, description="seconds from the start of the utterance")
@@ -22,7 +23,7 @@ class TimedWord(BaseModel):
 
 
 class GenerateRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [
         {"text": "show me the way over there"},
         {"words": [{"word": "show", "start": 0.0, "end": 0.35}, {"word": "me", "start": 0.4, "end": 0.55},
                    {"word": "everything", "start": 0.6, "end": 1.2}], "strategy": "sample",
