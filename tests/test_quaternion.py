@@ -27,6 +27,17 @@ def test_round_trip_and_unit_length():
     assert np.allclose(back, R, atol=1e-12)
 
 
+def test_every_branch_agrees_with_scipy():
+    """Near-half turns about x, y and z make x, y or z the largest component: each of Shepperd's four rows."""
+    rng = np.random.default_rng(1)
+    vecs = [np.eye(3)[i] * (np.pi - 1e-3 * k) for i in range(3) for k in range(3)]
+    R = np.concatenate([Rotation.random(97, random_state=rng).as_matrix(), Rotation.from_rotvec(vecs).as_matrix(),
+                        np.eye(3)[None]])[:, None]
+    q = quaternions(R)[:, 0]
+    ref = Rotation.from_matrix(R[:, 0]).as_quat(scalar_first=True)
+    assert np.allclose(np.abs(np.einsum("nk,nk->n", q, ref)), 1, atol=1e-12)
+
+
 def test_signs_continuous_through_a_whole_turn():
     """Two full turns about an axis: w passes through 0 four times; a canonical w >= 0 would jump there."""
     angles = np.linspace(0, 4 * np.pi, 241)
