@@ -27,6 +27,7 @@ from g2v.motion.bvh import parse_bvh_text
 from g2v.params import load_params
 from g2v.serve.app import create_app
 from g2v.serve.motion import MotionService
+from g2v.serve.schemas import Motion
 from g2v.serve.server import ServeOptions, load_service, names_a_run
 
 TINY = Path(__file__).resolve().parent / "tiny_params.yaml"
@@ -126,6 +127,7 @@ def test_json_answer_is_the_bvh_motion_as_quaternions(client, service):
     words = [{"word": "show", "start": 0.1, "end": 0.5}, {"word": "Everything!", "start": 0.6, "end": 1.3},
              {"word": "well-known", "start": 1.5, "end": 2.1}]
     m = client.post("/generate", json={"words": words}).json()
+    Motion.model_validate(m)  # the schema /docs shows
     bvh = parse_bvh_text(client.post("/generate", json={"words": words}, headers={"accept": "text/plain"}).text)
     assert m["fps"] == service.gen.fps and m["frames"] == bvh.n_frames == round((2.1 + 0.5) * m["fps"])
     assert m["seconds"] == pytest.approx(m["frames"] / m["fps"])

@@ -103,17 +103,12 @@ def create_app(service: MotionService, workers: int = 1, max_body_bytes: int = M
         else:
             utterance = service.from_words([(w.word, w.start, w.end) for w in body.words])
         params = service.settings(body.strategy, body.temperature, body.seed)
-        make = service.bvh if kind == "bvh" else service.rotations
         try:
-            result = await asyncio.get_running_loop().run_in_executor(pool, make, utterance, params)
+            data = await asyncio.get_running_loop().run_in_executor(pool, _answer, service, kind, utterance, params)
         except Exception as e:  # the models failed on this one utterance: say so and keep serving
             log.exception("generation failed")
             raise RequestError(f"the models failed on this utterance: {type(e).__name__}: {e}", 500) from None
-        if kind == "bvh":
-            return Response(result, media_type=BVH_MEDIA)
-        # Built here rather than through the response model: checking ~36,000 floats per answer costs more
-        # than making the motion; pydantic_core writes the JSON in Rust.
-        return Response(pydantic_core.to_json(result), media_type="application/json")
+        return Response(data, media_type=BVH_MEDIA if kind == "bvh" else "application/json")
 
     @app.get("/health", response_model=Health)
     async def health():
@@ -128,6 +123,15 @@ def create_app(service: MotionService, workers: int = 1, max_body_bytes: int = M
         return PlainTextResponse(service.hierarchy)
 
     return app
+
+
+def _answer(service: MotionService, kind: str, utterance, params: dict) -> bytes:
+    """The body of one answer, made on a worker thread. The JSON is written once by pydantic_core rather than
+    through FastAPI's response model (validate, then serialise again): about 1 ms less of a ~30 ms answer. The
+    tests check the answers against the schema instead."""
+    if kind == "bvh":
+        return service.bvh(utterance, params)
+    return pydantic_core.to_json(service.rotations(utterance, params))
 
 
 def _error(status: int, line: str, headers: dict | None = None) -> JSONResponse:
