@@ -2,7 +2,6 @@
 the motion against `g2v generate`'s for the same words and seed, and the `g2v serve` command itself."""
 from __future__ import annotations
 
-import io
 import math
 import os
 import signal
@@ -343,3 +342,13 @@ def test_g2v_serve_without_models_says_what_to_run(tmp_path, capsys):
     assert g2v_main(["serve", "--store", str(tmp_path / "empty"), "--port", str(_free_port())]) == 1
     assert "g2v run full-pipeline --until translator" in capsys.readouterr().err
     assert not (tmp_path / "empty").exists()
+
+
+def test_g2v_serve_on_a_busy_port_says_so(built_store, capsys):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert g2v_main(["serve", "--store", str(built_store), "--port", str(port)]) == 1
+    out = capsys.readouterr()
+    assert f"could not listen on 127.0.0.1:{port}" in out.err and "http://" not in out.out

@@ -62,6 +62,12 @@ def serve(opts: ServeOptions) -> int:
 
     from g2v.serve.app import create_app
 
+    class Server(uvicorn.Server):
+        async def startup(self, sockets=None):
+            await super().startup(sockets)
+            if self.started:  # say where only once the port is really ours
+                _announce(opts, service)
+
     # One intra-op thread per utterance: a second only adds hand-offs between tiny GRU steps, and the
     # parallelism the cores have goes to serving `workers` utterances at once instead.
     torch.set_num_threads(1)
@@ -71,19 +77,9 @@ def serve(opts: ServeOptions) -> int:
         print(f"g2v: {e}", file=sys.stderr)
         return 1
     try:
-        app = create_app(service, workers=opts.workers)
-        server = uvicorn.Server(uvicorn.Config(
-            app, host=opts.host, port=opts.port, log_level="warning", access_log=False, lifespan="on",
-            limit_concurrency=MAX_CONNECTIONS, timeout_graceful_shutdown=5))
-        host = f"[{opts.host}]" if ":" in opts.host else opts.host
-        url = f"http://{host}:{opts.port}"
-        print(f"g2v serve: translator {service.models['translator'][:8]} at {service.gen.fps:g} fps, skeleton "
-              f"of {service.clip}, {opts.workers} worker(s); {url} (API docs: {url}/docs); Ctrl-C stops",
-              flush=True)
-        if opts.host not in LOOPBACK:
-            print(f"g2v serve: warning: listening on {opts.host}: anyone who can reach port {opts.port} of this "
-                  "machine can make motion (no authentication, no TLS), read the model keys and the skeleton, "
-                  "and keep the CPUs busy", file=sys.stderr, flush=True)
+        server = Server(uvicorn.Config(
+            create_app(service, workers=opts.workers), host=opts.host, port=opts.port, log_level="warning",
+            access_log=False, lifespan="on", limit_concurrency=MAX_CONNECTIONS, timeout_graceful_shutdown=5))
         # uvicorn stops on SIGINT or SIGTERM, then raises the signal again for the previous handler. Made the
         # same as Ctrl-C, a SIGTERM (systemd, docker stop) then ends through the `finally` below too, so the
         # temporary directory goes, and the exit status says a clean stop.
@@ -92,6 +88,11 @@ def serve(opts: ServeOptions) -> int:
             server.run()
         except KeyboardInterrupt:
             pass
+        except SystemExit:  # uvicorn's way of saying it could not start; it has logged why
+            if server.started:
+                raise
+            print(f"g2v serve: could not listen on {opts.host}:{opts.port}", file=sys.stderr)
+            return 1
         finally:
             signal.signal(signal.SIGTERM, previous)
     finally:
@@ -99,6 +100,16 @@ def serve(opts: ServeOptions) -> int:
     return 0
 
 
+def _announce(opts: ServeOptions, service: "MotionService") -> None:
+    host = f"[{opts.host}]" if ":" in opts.host else opts.host
+    url = f"http://{host}:{opts.port}"
+    print(f"g2v serve: translator {service.models['translator'][:8]} at {service.gen.fps:g} fps, skeleton of "
+          f"{service.clip}, {opts.workers} worker(s); {url} (API docs: {url}/docs); Ctrl-C stops", flush=True)
+    if opts.host not in LOOPBACK:
+        print(f"g2v serve: warning: listening on {opts.host}: anyone who can reach port {opts.port} of this "
+              "machine can make motion (no authentication, no TLS), read the model keys and the skeleton, and "
+              "keep the CPUs busy", file=sys.stderr, flush=True)
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
-
