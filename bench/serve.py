@@ -41,6 +41,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def get_json(port: int, path: str) -> dict:
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    conn.request("GET", path)
+    return json.loads(conn.getresponse().read())
+
+
 def start_service(store: Path, port: int, workers: int, key: str | None) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "g2v.cli", "serve", "--store", str(store), "--port", str(port),
            "--workers", str(workers)] + (["--key", key] if key else [])
@@ -61,8 +67,8 @@ def start_service(store: Path, port: int, workers: int, key: str | None) -> subp
 
 
 def cpu_seconds(pid: int) -> float | None:
-    """User + system CPU time of a process so far (Linux). Unlike latency, CPU time per request hardly depends
-    on what else the machine runs, so it tells what an idle machine would show."""
+    """User + system CPU time of a process so far (Linux). CPU time per request moves far less with what else
+    the machine runs than latency does (it still grows some when neighbours share the caches and cores)."""
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     except OSError:
@@ -143,6 +149,8 @@ def main() -> None:
         proc = start_service(store, port, workers, args.key)
         print(f"g2v serve up in {time.perf_counter() - t0:.1f} s ({workers} worker(s)); "
               f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        # As the service spaces plain text: one word per 1 / speaking_rate seconds, and half a second after.
+        seconds = len(TEXT.split()) / get_json(port, "/health")["defaults"]["speaking_rate"] + 0.5
         try:
             run(port, args.format, 1, args.warmup)
             results = []
@@ -154,7 +162,7 @@ def main() -> None:
                 p50, p95 = np.percentile(ms, 50), np.percentile(ms, 95)
                 results.append((clients, p50, p95))
                 cpu = f"   service CPU {(cpu1 - cpu0) / len(ms) * 1000:5.1f} ms/request" if cpu0 is not None else ""
-                print(f"{clients} client(s), {len(ms)} requests, 10.1-s utterances, {args.format}: "
+                print(f"{clients} client(s), {len(ms)} requests, {seconds:.1f}-s utterances, {args.format}: "
                       f"p50 {p50:6.1f} ms   p95 {p95:6.1f} ms   {len(ms) / wall:6.1f} requests/s{cpu}")
         finally:
             proc.send_signal(signal.SIGINT)

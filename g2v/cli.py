@@ -262,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override one param (repeatable); outside generate.* it picks the run")
     p.add_argument("--key", help="a translator or generate artifact key (prefix) instead")
     p.add_argument("--workers", type=int, default=1,
-                   help="utterances computed at once (default: 1); the others wait in order")
+                   help="utterances computed at once, as threads (default: 1); the others wait in order")
     p.add_argument("--max-seconds", type=float, default=DEFAULT_MAX_SECONDS,
                    help=f"longest utterance answered (default: {DEFAULT_MAX_SECONDS:g} s)")
     p.set_defaults(func=cmd_serve)
