@@ -2,6 +2,7 @@
 # A stage's artifact key hashes the sections it reads (see g2v/pipeline.py), so changing a value here reruns
 # that stage and its descendants only. Override any value on the command line:
 #   g2v run full-pipeline --set vqvae.codebook_size=256
+# Every value is checked before any stage runs (the rules: g2v/params_schema.py); numbers like 1e-3 are floats.
 # Defaults follow the paper (Yazdian et al., IROS 2022); the released code's differing choices are options.
 
 data:
@@ -39,7 +40,7 @@ dae:
   lr: 0.001
   epochs: 60
   batch_size: 128
-  patience: 8                # early stopping on validation MSE
+  patience: 8                # early stopping on validation MSE (null: never stop early, keep the best epoch)
   seed: 0
 
 encode:
@@ -144,3 +145,4 @@ evaluate:
 runtime:                     # not part of any key: how to run, not what to compute
   device: cpu                # cpu | cuda | auto (cuda when available)
   progress: true             # progress bars on a terminal
+  max_generate_seconds: 600.0  # `g2v generate`: the longest utterance (text or transcript) it accepts, seconds

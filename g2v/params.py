@@ -1,31 +1,59 @@
-"""The one config: params.yaml, its validation and `--set section.key=value` overrides.
+"""The one config: params.yaml, `--set section.key=value` overrides, and one validation pass over the result.
 
-The project's own params.yaml (at the repository root) is the schema: every key a user may set exists there with
-its default, and its type. A user's params file may be partial; it is merged over the defaults.
+The project's own params.yaml (at the repository root) lists every key a user may set with its default; a
+user's params file may be partial and is merged over the defaults. g2v/params_schema.py gives every key its rule
+(type, range, choices, whether null is allowed). `load_params` checks all of them at once, before anything
+runs, and reports every bad value in one ParamError: the key, the value, where it came from, what is allowed
+and the nearest valid value.
 """
 from __future__ import annotations
 
 import copy
 import difflib
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from g2v.errors import ParamError
+from g2v.paramrules import RuleError, describe
+from g2v.params_schema import CROSS_CHECKS, RULES
 
 DEFAULT_PARAMS = Path(__file__).resolve().parent.parent / "params.yaml"
 
 # Keys whose default is a mapping the user fills freely (a joint map, say): any keys are allowed below them.
 OPEN_MAPPINGS = {"preprocess.custom_joint_map"}
-# Keys that take one of several types: a split is a count of clips or a list of names/globs.
-UNIONS: dict[str, tuple[type, ...]] = {"data.val": (int, list), "data.test": (int, list)}
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, except that 1e-3 is a float.
+
+    YAML 1.1 (what PyYAML implements) wants a dot and a signed exponent (1.0e-3) and reads 1e-3 as a string;
+    YAML 1.2, JSON and Python all read it as a number, and so does everyone who writes a learning rate.
+    """
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
+def yaml_value(text: str) -> Any:
+    """One value as written after `--set key=` (or in a grid): YAML, falling back to the text itself."""
+    if not text.strip():
+        return ""
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError:
+        return text
 
 
 def _load_yaml(path: Path) -> dict:
     try:
         with open(path, encoding="utf-8") as f:
-            data = yaml.safe_load(f)
+            data = yaml.load(f, Loader=_Loader)
     except FileNotFoundError:
         raise ParamError(f"{path}: params file not found") from None
     except yaml.YAMLError as e:
@@ -43,69 +71,29 @@ def load_defaults() -> dict:
     return _load_yaml(DEFAULT_PARAMS)
 
 
-def _type_name(v: Any) -> str:
-    return "null" if v is None else type(v).__name__
-
-
-def _check_value(dotted: str, default: Any, value: Any) -> Any:
-    """Returns the value, coerced where harmless (int for a float), or raises naming the key."""
-    if default is None or value is None:
-        return value
-    if dotted in UNIONS:
-        kinds = UNIONS[dotted]
-        if isinstance(value, kinds) and not isinstance(value, bool):
-            return value
-        if isinstance(value, str) and list in kinds:
-            return [value]
-        names = " or ".join(k.__name__ for k in kinds)
-        raise ParamError(f"{dotted}: expected {names}, got {_type_name(value)} {value!r}")
-    if isinstance(default, bool):
-        if isinstance(value, bool):
-            return value
-    elif isinstance(default, float):
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-    elif isinstance(default, int):
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif isinstance(default, str):
-        if isinstance(value, str):
-            return value
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return str(value)
-    elif isinstance(default, list):
-        if isinstance(value, list):
-            return value
-        # A single value where a list is expected: a one-element list.
-        if isinstance(value, (str, int, float)):
-            return [value]
-    elif isinstance(default, dict):
-        if isinstance(value, dict):
-            return value
-    raise ParamError(f"{dotted}: expected {_type_name(default)} (like {default!r}), got "
-                     f"{_type_name(value)} {value!r}")
-
-
 def _nearest(key: str, options: list[str]) -> str:
     close = difflib.get_close_matches(key, options, n=1, cutoff=0.0)
     return f"; did you mean '{close[0]}'?" if close else ""
 
 
-def _merge(defaults: dict, user: dict, prefix: str = "") -> dict:
-    out = copy.deepcopy(defaults)
+def _merge(params: dict, defaults: dict, user: dict, origin: str, origins: dict[str, str],
+           problems: list[str], prefix: str = "") -> None:
+    """The user's values into `params` as written; unknown keys and section/value mix-ups become problems."""
     for key, value in user.items():
         dotted = f"{prefix}{key}"
         if key not in defaults:
-            options = [f"{prefix}{k}" for k in defaults]
-            raise ParamError(f"unknown param '{dotted}'{_nearest(dotted, options)}")
+            problems.append(f"unknown param '{dotted}'{_nearest(dotted, [f'{prefix}{k}' for k in defaults])}")
+            continue
         default = defaults[key]
         if isinstance(default, dict) and dotted not in OPEN_MAPPINGS:
             if not isinstance(value, dict):
-                raise ParamError(f"{dotted}: expected a mapping (a section), got {_type_name(value)}")
-            out[key] = _merge(default, value, dotted + ".")
+                problems.append(f"{dotted}: {describe(value)} ({origin}): a section; expected a mapping of its "
+                                f"keys ({', '.join(default) or 'none'})")
+                continue
+            _merge(params[key], default, value, origin, origins, problems, dotted + ".")
         else:
-            out[key] = _check_value(dotted, default, value)
-    return out
+            params[key] = value
+            origins[dotted] = origin
 
 
 def all_keys(params: dict, prefix: str = "") -> list[str]:
@@ -126,45 +114,95 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     path = dotted.strip().split(".")
     if len(path) < 2 or not all(path):
         raise ParamError(f"--set {text!r}: expected section.key=value")
-    try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError:
-        value = raw
-    return path, value
+    return path, yaml_value(raw)
 
 
-def apply_override(params: dict, defaults: dict, text: str) -> None:
+def _apply_override(params: dict, defaults: dict, text: str, origins: dict[str, str],
+                    problems: list[str]) -> None:
     path, value = parse_override(text)
     dotted = ".".join(path)
+    unknown = f"unknown param '{dotted}'{_nearest(dotted, all_keys(defaults))}"
     node, dnode = params, defaults
-    for i, part in enumerate(path[:-1]):
-        here = ".".join(path[: i + 1])
-        if here in OPEN_MAPPINGS:
-            break
-        if not isinstance(dnode, dict) or part not in dnode:
-            raise ParamError(f"unknown param '{dotted}'{_nearest(dotted, all_keys(defaults))}")
-        node, dnode = node[part], dnode[part]
     last = path[-1]
-    if ".".join(path[:-1]) in OPEN_MAPPINGS:
-        node.setdefault(last, None)
-        node[last] = value
+    mapping = ".".join(path[:-1])
+    if mapping in OPEN_MAPPINGS:
+        # One entry of a joint map: checked with the whole map.
+        section, key = mapping.rsplit(".", 1)
+        get(params, section)[key][last] = value
+        origins[mapping] = "--set"
         return
+    for part in path[:-1]:
+        if not isinstance(dnode, dict) or part not in dnode or not isinstance(dnode[part], dict):
+            problems.append(unknown)
+            return
+        node, dnode = node[part], dnode[part]
     if not isinstance(dnode, dict) or last not in dnode:
-        raise ParamError(f"unknown param '{dotted}'{_nearest(dotted, all_keys(defaults))}")
+        problems.append(unknown)
+        return
     if isinstance(dnode[last], dict) and dotted not in OPEN_MAPPINGS:
-        raise ParamError(f"{dotted} is a section; set one of its keys, e.g. {dotted}."
-                         f"{next(iter(dnode[last]), 'key')}=...")
-    node[last] = _check_value(dotted, dnode[last], value)
+        problems.append(f"{dotted} is a section; set one of its keys, e.g. {dotted}."
+                        f"{next(iter(dnode[last]), 'key')}=...")
+        return
+    node[last] = value
+    origins[dotted] = "--set"
+
+
+def _node(params: dict, dotted: str) -> tuple[dict, str]:
+    *parents, last = dotted.split(".")
+    node = params
+    for part in parents:
+        node = node[part]
+    return node, last
+
+
+def validate(params: dict, origins: dict[str, str] | None = None) -> list[str]:
+    """Checks every key against its rule, coercing in place; returns one line per problem (none: valid)."""
+    origins = origins or {}
+    problems = []
+    for dotted in flatten(params):
+        if dotted not in RULES:
+            problems.append(f"{dotted}: no rule in g2v/params_schema.py (a key added to params.yaml only)")
+    for dotted, rule in RULES.items():
+        try:
+            node, last = _node(params, dotted)
+            value = node[last]
+        except (KeyError, TypeError):
+            problems.append(f"{dotted}: in g2v/params_schema.py but not in params.yaml")
+            continue
+        try:
+            node[last] = rule.check(value)
+        except RuleError as e:
+            problems.append(_problem_line(dotted, value, origins.get(dotted, "default"), e))
+    if problems:
+        return problems  # the cross-key checks assume every value has its type
+    for check in CROSS_CHECKS:
+        for p in check(params):
+            value = get(params, p.key)
+            hint = f"; nearest valid: {describe(p.nearest)}" if p.nearest is not None else ""
+            problems.append(f"{p.key}: {describe(value)} ({origins.get(p.key, 'default')}): {p.why}{hint}")
+    return problems
+
+
+def _problem_line(dotted: str, value: Any, origin: str, e: RuleError) -> str:
+    line = f"{dotted}: {describe(value)} ({origin}): {e.why}; expected {e.allowed}"
+    return line + (f"; nearest valid: {e.hint}" if e.hint else "")
 
 
 def load_params(params_file: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> dict:
-    """Defaults, then the user's file (if any), then each --set, all validated against the defaults."""
+    """Defaults, then the user's file (if any), then each --set; then every value checked at once."""
     defaults = load_defaults()
     params = copy.deepcopy(defaults)
+    origins: dict[str, str] = {}
+    problems: list[str] = []
     if params_file is not None:
-        params = _merge(defaults, _load_yaml(Path(params_file)))
+        _merge(params, defaults, _load_yaml(Path(params_file)), str(params_file), origins, problems)
     for text in overrides:
-        apply_override(params, defaults, text)
+        _apply_override(params, defaults, text, origins, problems)
+    problems += validate(params, origins)
+    if problems:
+        if len(problems) == 1:
+            raise ParamError(problems[0])
+        raise ParamError(f"{len(problems)} params are not valid:\n" + "\n".join(f"  {p}" for p in problems))
     return params
 
 

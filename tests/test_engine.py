@@ -52,9 +52,9 @@ def test_unknown_key_names_the_nearest_valid_one():
 
 
 def test_set_checks_types():
-    with pytest.raises(ParamError, match=r"vqvae.codebook_size: expected int"):
+    with pytest.raises(ParamError, match=r"vqvae.codebook_size: 'big' \(--set\): a string, not an integer"):
         P.load_params(None, ["vqvae.codebook_size=big"])
-    with pytest.raises(ParamError, match=r"dae.enabled: expected bool"):
+    with pytest.raises(ParamError, match=r"dae.enabled: 3 \(--set\): an integer, not a boolean"):
         P.load_params(None, ["dae.enabled=3"])
     p = P.load_params(None, ["dae.lr=1", "vqvae.codebook_size=256", "data.test=[a, b]"])
     assert p["dae"]["lr"] == 1.0 and isinstance(p["dae"]["lr"], float)

@@ -65,13 +65,6 @@ def split_values(text: str) -> list[str]:
     return parts
 
 
-def _yaml_value(raw: str):
-    try:
-        return yaml.safe_load(raw)
-    except yaml.YAMLError:
-        return raw
-
-
 def parse_grid(text: str) -> Axis:
     if "=" not in text:
         raise ParamError(f"--grid {text!r}: expected section.key=v1,v2,...")
@@ -86,7 +79,7 @@ def parse_grid(text: str) -> Axis:
         raise ParamError(f"--grid {text!r}: empty value (expected section.key=v1,v2,...)")
     seen: list = []
     for v in values:
-        parsed = _yaml_value(v)
+        parsed = P.yaml_value(v)
         if parsed in seen:
             raise ParamError(f"--grid {text!r}: value {v!r} is listed twice")
         seen.append(parsed)
