@@ -16,6 +16,7 @@ def full_pipeline(params_file: str | None = None, overrides: list[str] | None = 
                   store: str = "artifacts", until: str | None = None, force: list[str] | None = None) -> dict:
     plan = open_plan(params_file, overrides or [], store, until)
     results = {}
-    for name in plan.order:
-        results[name] = STAGE_TASKS[name](plan, force=name in (force or []))
+    with plan.store.claim(plan.artifacts):  # what this run reads and writes is not `g2v gc`'s to remove
+        for name in plan.order:
+            results[name] = STAGE_TASKS[name](plan, force=name in (force or []))
     return {name: r.key for name, r in results.items()}

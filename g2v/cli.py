@@ -14,12 +14,13 @@ from pathlib import Path
 from g2v.errors import InputError, ParamError
 
 
-def _plan_args(p: argparse.ArgumentParser) -> None:
+def _plan_args(p: argparse.ArgumentParser, until: bool = True) -> None:
     p.add_argument("--params", metavar="FILE", help="params file (default: ./params.yaml, else the defaults)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one param (repeatable)")
     p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
-    p.add_argument("--until", metavar="STAGE", help="stop after STAGE (and what it needs)")
+    if until:
+        p.add_argument("--until", metavar="STAGE", help="stop after STAGE (and what it needs)")
 
 
 def _open(args):
@@ -29,7 +30,7 @@ def _open(args):
 
 def cmd_run(args) -> int:
     from g2v.engine.plan import stale_reasons
-    from g2v.engine.runner import execute, format_result
+    from g2v.engine.runner import format_result, run_stages
 
     if args.flow != "full-pipeline":
         raise ParamError(f"unknown flow '{args.flow}': the only flow is 'full-pipeline'")
@@ -41,10 +42,7 @@ def cmd_run(args) -> int:
     t0 = time.perf_counter()
     if not stale:
         # Nothing to compute: answer from the manifests without paying for Prefect's start-up.
-        for name in plan.order:
-            r = execute(plan, name)
-            plan.store.set_latest(name, r.key)
-            print(format_result(r))
+        run_stages(plan, report=lambda r: print(format_result(r)))
         print(f"all {len(plan.order)} stages cached ({time.perf_counter() - t0:.2f}s); Prefect not started")
         return 0
     from g2v.engine.prefect_env import configure
@@ -129,22 +127,48 @@ def cmd_show(args) -> int:
 
 
 def cmd_gc(args) -> int:
+    from g2v.engine.gc import collect
     plan = _open(args)
-    current = {(name, sp.key[:16]) for name, sp in plan.stages.items()}
-    doomed = [(s, a) for s, a in plan.store.stored() if (s, a.name) not in current]
-    if not doomed:
+    found = collect(plan, remove=args.yes)
+    for stage, art, size in found.removed:
+        print(f"{'removed' if args.yes else 'would remove'} {stage}/{art.name}  {_size(size)}")
+    if found.kept_claimed:
+        print(f"kept {found.kept_claimed} artifacts that a running `g2v run` or experiment has claimed")
+    if found.damaged:
+        size = sum(p.stat().st_size for d in found.damaged for p in d.rglob("*") if p.is_file())
+        print(f"{len(found.damaged)} damaged artifacts set aside in {plan.store.damaged_dir} "
+              f"({_size(size)}): never removed by gc; delete them by hand once looked at")
+    if not found.removed:
         print("nothing to remove")
-        return 0
-    total = 0
-    for stage, art in doomed:
-        size = sum(p.stat().st_size for p in art.rglob("*") if p.is_file())
-        total += size
-        print(f"{'removing' if args.yes else 'would remove'} {stage}/{art.name}  {_size(size)}")
-        if args.yes:
-            plan.store.remove(art)
-    if not args.yes:
-        print(f"{len(doomed)} artifacts, {_size(total)}; run `g2v gc --yes` to delete them")
+    elif not args.yes:
+        total = sum(size for _, _, size in found.removed)
+        print(f"{len(found.removed)} artifacts, {_size(total)}; run `g2v gc --yes` to delete them")
     return 0
+
+
+def cmd_verify(args) -> int:
+    from g2v.engine.session import default_store
+    from g2v.engine.store import Store
+    from g2v.engine.verify import verify_store
+    if args.stage is not None:
+        from g2v.pipeline import stage
+        stage(args.stage)  # an unknown name is an error that names the nearest
+    store = Store(args.store or default_store())
+    t0 = time.perf_counter()
+    checked = verify_store(store, args.stage)
+    bad = [c for c in checked if not c.verdict.ok]
+    for c in bad:
+        print(f"{c.stage}/{c.path.name}  {c.verdict.reason}")
+    unhashed = sum(c.verdict.unhashed for c in checked)
+    files = sum(c.verdict.files for c in checked)
+    size = sum(c.verdict.bytes for c in checked)
+    print(f"checked {len(checked)} artifacts ({files} files, {_size(size)}) in {time.perf_counter() - t0:.2f}s: "
+          + (f"{len(bad)} damaged" if bad else "all intact")
+          + (f"; {unhashed} files from an older g2v have no hash (size checked only)" if unhashed else ""))
+    if bad:
+        print("`g2v run full-pipeline` recomputes the damaged artifacts it needs and moves each to "
+              f"{store.damaged_dir}")
+    return 1 if bad else 0
 
 
 def cmd_generate(args) -> int:
@@ -223,9 +247,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("gc", help="remove artifacts the current params no longer reach")
-    _plan_args(p)
+    # No --until: gc keeps what the full DAG of the current params needs, or it would empty the store.
+    _plan_args(p, until=False)
     p.add_argument("--yes", action="store_true", help="really delete")
     p.set_defaults(func=cmd_gc)
+
+    p = sub.add_parser("verify", help="re-read every artifact's files and compare them with their hashes")
+    p.add_argument("--stage", help="only this stage's artifacts")
+    p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
+    p.set_defaults(func=cmd_verify)
 
     p = sub.add_parser("generate", help="text (or a transcript) -> a BVH, with the last run's models")
     p.add_argument("--text", help="what the agent says")
@@ -245,10 +275,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warnings() -> None:
+    """Stage warnings (g2v.engine.runner.StageContext.warn) as one plain line each on stderr."""
+    import logging
+    log = logging.getLogger("g2v")
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("g2v: %(message)s"))
+        handler.setLevel(logging.WARNING)
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
+        log.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _show_warnings()
     try:
         return args.func(args)
+    except BrokenPipeError:
+        # The reader went away (`g2v status | head`): not an error of ours. Point stdout at /dev/null so the
+        # interpreter's final flush does not raise again.
+        import os
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except (ParamError, InputError, KeyError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
         print(f"g2v: error: {msg}", file=sys.stderr)

@@ -143,17 +143,18 @@ MODEL_STAGES = ("ingest", "preprocess", "dae", "vqvae", "chunk", "translator")
 
 def resolve_models(store, key: str | None = None) -> dict[str, Path]:
     """Artifact dirs of the models behind one translator: the last run's, or the one a key prefix names
-    (a translator or generate key). Follows the manifests' input keys upstream."""
-    from g2v.engine.store import manifest_is_complete, read_manifest
+    (a translator or generate key). Follows the manifests' input keys upstream; every artifact found must
+    still match its content hashes."""
+    from g2v.engine.store import read_manifest
 
     def find(stage: str, prefix: str) -> Path | None:
-        hits = [p for p in (store.root / stage).glob(prefix[:16] + "*") if manifest_is_complete(p)] \
+        hits = [p for p in (store.root / stage).glob(prefix[:16] + "*") if store.check_dir(p).ok] \
             if (store.root / stage).is_dir() else []
         return hits[0] if len(hits) == 1 else None
 
     if key is None:
         link = store.latest("translator")
-        if not link.exists() or not manifest_is_complete(link.resolve()):
+        if not link.exists() or not store.check_dir(link.resolve()).ok:
             raise FileNotFoundError(f"no trained translator in {store.root}: train one with "
                                     "`g2v run full-pipeline --until translator` (or the whole pipeline)")
         translator = link.resolve()
@@ -171,9 +172,10 @@ def resolve_models(store, key: str | None = None) -> dict[str, Path]:
         for name, k in read_manifest(dirs[stage])["inputs"].items():
             if name not in dirs:
                 path = store.path(name, k)
-                if not manifest_is_complete(path, k):
+                verdict = store.check(name, k)
+                if not verdict.ok:
                     raise FileNotFoundError(f"{name} artifact {k[:8]} behind translator "
-                                            f"{translator.name[:8]} is missing; rerun the pipeline")
+                                            f"{translator.name[:8]}: {verdict.reason}; rerun the pipeline")
                 dirs[name] = path
                 todo.append(name)
     return {s: dirs[s] for s in MODEL_STAGES}

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass, field
 from importlib import import_module
 from pathlib import Path
@@ -17,7 +18,8 @@ from g2v import pipeline
 from g2v.engine import codehash
 from g2v.engine.codehash import code_files, code_hash
 from g2v.engine.filehash import FileHasher
-from g2v.engine.store import Store
+from g2v.engine.contents import load_manifest
+from g2v.engine.store import KEY_CHARS, Store
 
 
 @dataclass
@@ -44,6 +46,11 @@ class Plan:
 
     def key(self, stage: str) -> str:
         return self.stages[stage].key
+
+    @property
+    def artifacts(self) -> list[tuple[str, str]]:
+        """(stage, key) of everything this plan reads or writes: what a run of it claims against gc."""
+        return [(name, sp.key) for name, sp in self.stages.items()]
 
 
 def _declared(params: dict, declared: tuple[str, ...]) -> tuple[dict, dict]:
@@ -84,6 +91,7 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
             raise KeyError(f"stage '{until}' is not implemented yet")
         keep = set(pipeline.ancestors(until, stages)) | {until}
         stages = tuple(s for s in stages if s.name in keep)
+    store.check_own()
     hasher = FileHasher(store.cache_dir / "filehash.json")
     codehash.load_import_cache(store.cache_dir / "imports.json")
     planned: dict[str, StagePlan] = {}
@@ -95,8 +103,9 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
         raw = raw_files(s, params, hasher)
         key = _hash_json({"stage": s.name, "params": flat, "code": chash, "inputs": inputs, "files": raw})
         planned[s.name] = StagePlan(s.name, key, inputs, flat, chash, files, raw, nested)
-    hasher.save()
-    codehash.save_import_cache(store.cache_dir / "imports.json")
+    if store.is_marked():  # a folder that is not (yet) a store gets no .cache of ours
+        hasher.save()
+        codehash.save_import_cache(store.cache_dir / "imports.json")
     return Plan(params, store, planned)
 
 
@@ -117,13 +126,24 @@ def _short(v: Any) -> str:
 
 
 def stale_reasons(plan: Plan, name: str) -> list[str]:
-    """Empty when the stage's artifact is complete; else why not, against the artifact the last run used."""
+    """Empty when the stage's artifact is complete and intact; else why not, against the artifact the last
+    run used."""
     sp = plan.stages[name]
-    if plan.store.is_complete(name, sp.key):
+    verdict = plan.store.check(name, sp.key)
+    if verdict.ok:
         return []
-    last = plan.store.latest_manifest(name)
-    if last is None:
+    if verdict.state != "missing":
+        return [verdict.reason]
+    link = plan.store.latest(name)
+    if not link.is_symlink() and not link.exists():
         return ["artifact missing (never run)"]
+    last, problem = load_manifest(link)
+    if problem is not None:
+        return [f"artifact missing; the last run's manifest is unreadable: {problem}"]
+    if last is None:
+        same = link.is_symlink() and Path(os.readlink(link)).name == sp.key[:KEY_CHARS]
+        return ["artifact missing (deleted)" if same else
+                "artifact missing (the last run's artifact is gone too: nothing to compare with)"]
     reasons: list[str] = []
     if last.get("key") == sp.key:
         return ["artifact missing or incomplete (deleted or truncated files)"]

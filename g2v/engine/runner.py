@@ -19,7 +19,8 @@ from typing import Any, Callable, Iterable
 from g2v import pipeline
 from g2v.errors import StageError
 from g2v.engine.plan import Plan
-from g2v.engine.store import describe_files, now_iso
+from g2v.engine.contents import describe_files
+from g2v.engine.store import now_iso
 
 log = logging.getLogger("g2v")
 
@@ -35,6 +36,7 @@ class StageContext:
     runtime: dict[str, Any]
     tables: list[tuple[str, list[dict]]] = field(default_factory=list)
     markdown: list[tuple[str, str]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
     def input(self, name: str) -> Path:
         try:
@@ -60,6 +62,11 @@ class StageContext:
     def report(self, name: str, text: str) -> None:
         self.markdown.append((name, text))
 
+    def warn(self, message: str) -> None:
+        """A problem with the data that does not stop the stage: shown once, and kept in the manifest."""
+        self.warnings.append(message)
+        log.warning("[%s] warning: %s", self.stage, message)
+
 
 @dataclass
 class StageResult:
@@ -81,11 +88,17 @@ def execute(plan: Plan, name: str, force: bool = False,
         return StageResult(name, sp.key, "cached", time.perf_counter() - t0, store.path(name, sp.key))
     with store.lock(name, sp.key):
         # Another process may have finished it while we waited for the lock.
-        if not force and store.is_complete(name, sp.key):
+        verdict = store.check(name, sp.key)
+        if not force and verdict.ok:
             return StageResult(name, sp.key, "cached", time.perf_counter() - t0, store.path(name, sp.key))
+        if verdict.state in ("unreadable", "incomplete", "damaged"):
+            where = store.set_aside_damaged(name, sp.key, verdict)
+            log.warning("[%s] %s; moved to %s and recomputing", name, verdict.reason, where)
+        # The inputs are read next: they must still be what their manifests say (a stat each when unchanged).
         for i, k in sp.inputs.items():
-            if not store.is_complete(i, k):
-                raise RuntimeError(f"stage {name}: input {i} ({k[:8]}) is not complete")
+            v = store.check(i, k)
+            if not v.ok:
+                raise StageError(f"stage {name}: input {i} ({k[:8]}): {v.reason}; rerun to recompute it")
         tmp = store.new_tmp(name, sp.key)
         ctx = StageContext(
             stage=name, key=sp.key, params=sp.section_params,
@@ -116,6 +129,7 @@ def execute(plan: Plan, name: str, force: bool = False,
             "finished": now_iso(),
             "duration_s": round(duration, 3),
             "metrics": metrics,
+            "warnings": ctx.warnings,
             "tables": {n: rows for n, rows in ctx.tables},
             "files": describe_files(tmp),
         }
@@ -125,14 +139,16 @@ def execute(plan: Plan, name: str, force: bool = False,
 
 def run_stages(plan: Plan, force: Iterable[str] = (), report: Callable[[StageResult], None] | None = None
                ) -> list[StageResult]:
-    """All stages in DAG order without Prefect (tests, and the nothing-to-do path of the CLI)."""
+    """All stages in DAG order without Prefect (tests, experiments, and the nothing-to-do path of the CLI),
+    with the plan's artifacts claimed against a concurrent `g2v gc`."""
     results = []
-    for name in plan.order:
-        r = execute(plan, name, force=name in set(force))
-        plan.store.set_latest(name, r.key)
-        results.append(r)
-        if report:
-            report(r)
+    with plan.store.claim(plan.artifacts):
+        for name in plan.order:
+            r = execute(plan, name, force=name in set(force))
+            plan.store.set_latest(name, r.key)
+            results.append(r)
+            if report:
+                report(r)
     return results
 
 

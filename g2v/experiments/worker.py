@@ -23,15 +23,14 @@ ERROR_PREFIX = "G2V-ERROR "
 
 def run_job(job: dict) -> None:
     from g2v.engine.plan import build_plan
-    from g2v.engine.runner import execute
+    from g2v.engine.runner import run_stages
     from g2v.engine.store import Store
 
-    plan = build_plan(job["params"], Store(job["store"]), until=job.get("until"))
-    for name in plan.order:
-        r = execute(plan, name)
-        plan.store.set_latest(name, r.key)
+    def report(r) -> None:
         line = {"stage": r.stage, "key": r.key, "status": r.status, "seconds": round(r.seconds, 3)}
         print(STAGE_PREFIX + json.dumps(line), flush=True)
+
+    run_stages(build_plan(job["params"], Store(job["store"]), until=job.get("until")), report=report)
 
 
 def main() -> int:
