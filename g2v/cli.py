@@ -171,18 +171,45 @@ def cmd_verify(args) -> int:
     return 1 if bad else 0
 
 
-def cmd_generate(args) -> int:
-    from g2v.engine.session import open_plan
-    from g2v.generation import Generator, resolve_models, timed_words, utterance_to_bvh
-    from g2v.systems import load_corpus_context
+def _utterance(args, plan) -> tuple[list[str], list[float], list[float], float]:
+    """The words to say, their times and the utterance's duration, checked against the duration bound
+    before any model is loaded (a word timed at 10000000 s would otherwise be generated frame by frame)."""
+    limit = plan.params["runtime"]["max_generate_seconds"]
+    bound = (f"g2v generate accepts at most {limit:g} s (runtime.max_generate_seconds; raise it with "
+             f"--set runtime.max_generate_seconds=SECONDS)")
+    if args.text is not None:
+        from g2v.generation import timed_words
+        rate = plan.params["generate"]["speaking_rate"]
+        words, starts, ends, duration = timed_words(args.text, rate)
+        if duration > limit:
+            raise ParamError(f"--text: {len(words)} words at generate.speaking_rate {rate:g} words/s last "
+                             f"{duration:.1f} s; {bound}")
+    else:
+        from g2v.text.transcripts import read_transcript, words_table
+        table = words_table("input", read_transcript(args.transcript, args.format))
+        words, starts, ends = table["norm"].tolist(), table["start"].tolist(), table["end"].tolist()
+        duration = (max(ends) if ends else 0.0) + 0.5
+        if duration > limit:
+            last = table.loc[table["end"].idxmax()]
+            raise InputError(args.transcript, f"the words run to {last['end']:g} s (the last to end is "
+                                              f"{last['word']!r}); {bound}")
+    if not words:
+        raise ParamError("the input has no words")
+    return words, starts, ends, duration
 
+
+def cmd_generate(args) -> int:
     if (args.text is None) == (args.transcript is None):
         raise ParamError("give exactly one of --text or --transcript")
+    plan = _open(args)
+    words, starts, ends, duration = _utterance(args, plan)
+
+    from g2v.generation import Generator, resolve_models, utterance_to_bvh
+    from g2v.systems import load_corpus_context
     import torch
     # One utterance is a chain of tiny GRU steps: a second thread only adds hand-offs (bench/generate.py
     # measured a median of 51 ms on one thread against 138 ms on two, on a loaded 2-core machine).
     torch.set_num_threads(1)
-    plan = _open(args)
     g = plan.params["generate"]
     try:
         dirs = resolve_models(plan.store, args.key)
@@ -192,15 +219,6 @@ def cmd_generate(args) -> int:
     corpus = load_corpus_context(dirs["ingest"], dirs["preprocess"])
     gen = Generator.load(dirs["preprocess"], dirs["dae"], dirs["vqvae"], dirs["chunk"], dirs["translator"],
                          corpus.fps, retrieval=g["decoder"] == "retrieval")
-    if args.text is not None:
-        words, starts, ends, duration = timed_words(args.text, g["speaking_rate"])
-    else:
-        from g2v.text.transcripts import read_transcript, words_table
-        table = words_table("input", read_transcript(args.transcript, args.format))
-        words, starts, ends = table["norm"].tolist(), table["start"].tolist(), table["end"].tolist()
-        duration = (max(ends) if ends else 0.0) + 0.5
-    if not words:
-        raise ParamError("the input has no words")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     info = utterance_to_bvh(gen, corpus, words, starts, ends, duration, out, g)
@@ -260,7 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("generate", help="text (or a transcript) -> a BVH, with the last run's models")
     p.add_argument("--text", help="what the agent says")
     p.add_argument("--transcript", metavar="FILE", help="a timed transcript (Google JSON, TSV, TextGrid, Gentle)")
-    p.add_argument("--format", default="auto", help="transcript format (default: auto)")
+    p.add_argument("--format", default="auto", choices=("auto", "google", "tsv", "textgrid", "gentle"),
+                   help="transcript format (default: auto)")
     p.add_argument("--out", required=True, help="BVH file to write")
     p.add_argument("--key", help="a translator or generate artifact key (prefix); default: the last run's")
     _plan_args(p)

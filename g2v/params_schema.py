@@ -30,7 +30,7 @@ RULES: dict[str, Rule] = {
     "data.missing_transcript": POLICY,
     "data.transcript_overrun": POLICY,
     "data.demo.n_clips": POSITIVE,
-    "data.demo.clip_seconds": Float(above=0),
+    "data.demo.clip_seconds": Float(min=3.0),   # room for one planted gesture of 1 s (g2v/demo/corpus.py)
     "data.demo.fps": Float(above=0),
     "data.demo.seed": SEED,
 

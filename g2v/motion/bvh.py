@@ -624,6 +624,21 @@ def _header_lines(skeleton: Skeleton) -> list[str]:
     return lines
 
 
+def _umask() -> int:
+    """The process's umask, read without changing it (os.umask sets it, even for a moment, for every
+    thread); where /proc cannot tell, the set-and-restore fallback."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_bvh(path: str | Path, skeleton: Skeleton, frame_time: float, values: np.ndarray) -> None:
     """Write a BVH file atomically (a temporary file beside it, then rename); values (F, C) in file order."""
     path = Path(path)
@@ -640,6 +655,8 @@ def write_bvh(path: str | Path, skeleton: Skeleton, frame_time: float, values: n
     row_fmt = " ".join(["%.6f"] * values.shape[1]) + "\n"
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        # mkstemp makes the file 0600 whatever the umask; the BVH is an ordinary output file.
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(head)
             rows = values.tolist()
