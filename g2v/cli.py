@@ -46,6 +46,7 @@ def cmd_run(args) -> int:
         print(f"all {len(plan.order)} stages cached ({time.perf_counter() - t0:.2f}s); Prefect not started")
         return 0
     from g2v.engine.prefect_env import configure
+    plan.store.ensure()  # Prefect's home goes inside: the store (and its marker) must exist first
     configure(plan.store.root / ".prefect")
     from flows.full_pipeline import full_pipeline
     full_pipeline(params_file=args.params, overrides=args.overrides, store=str(plan.store.root),

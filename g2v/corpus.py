@@ -61,17 +61,31 @@ def corpus_root(data: dict) -> Path | None:
     return root
 
 
+def _by_clip(files: list[Path], what: str, setting: str, pattern: str) -> dict[str, Path]:
+    """File stem -> file; two files with one stem (say Motion/TestSeq001.bvh and Motion/old/TestSeq001.bvh
+    under a ** pattern) would be one clip twice, so they are refused, naming both."""
+    out: dict[str, Path] = {}
+    for f in files:
+        if f.stem in out:
+            raise InputError(f, f"clip {f.stem!r} has two {what} files, {out[f.stem]} and {f}; clip names must "
+                                f"be unique: rename one, or narrow {setting} ('{pattern}')")
+        out[f.stem] = f
+    return out
+
+
 def list_clips(data: dict, root: Path) -> list[ClipFiles]:
     motion_pat, transcript_pats, _ = patterns(data, root)
     motions = sorted(p for p in root.glob(motion_pat) if p.is_file())
     if not motions:
         raise InputError(root, f"no motion files match '{motion_pat}'")
+    by_clip = _by_clip(motions, "motion", "data.motion_glob", motion_pat)
     transcripts: dict[str, Path] = {}
     for pat in transcript_pats:
-        for p in sorted(root.glob(pat)):
-            if p.is_file():
-                transcripts.setdefault(p.stem, p)
-    return [ClipFiles(m.stem, m, transcripts.get(m.stem)) for m in motions]
+        found = _by_clip(sorted(p for p in root.glob(pat) if p.is_file() and p.stem in by_clip), "transcript",
+                         "data.transcript_glob", pat)
+        for clip, f in found.items():
+            transcripts.setdefault(clip, f)
+    return [ClipFiles(clip, m, transcripts.get(clip)) for clip, m in by_clip.items()]
 
 
 def corpus_files(params: dict, stage: str = "ingest") -> list[Path]:

@@ -13,9 +13,10 @@ import pytest
 
 from g2v.engine.runner import execute, run_stages
 from g2v.engine.session import open_plan
-from g2v.errors import StageError
+from g2v.engine.store import read_manifest
+from g2v.errors import InputError, StageError
 
-from conftest import TINY
+from conftest import TINY, g2v
 
 GOOD_JSON = json.dumps([{"alternatives": [{"transcript": "hello there", "words": [
     {"start_time": "0.1s", "end_time": "0.3s", "word": "Hello"},
@@ -45,9 +46,10 @@ def test_real_bvh_with_real_google_transcript(shared_data, tmp_path):
     shutil.copy(shared_data / "cmu" / "example.bvh", _trinity(corpus, "", None) / "Motion" / "Recording_001.bvh")
     shutil.copy(shared_data / "genea2020_json" / "jeremy_howard.json", corpus / "Transcripts" / "Recording_001.json")
     plan = _plan(tmp_path / "store", corpus)
-    with pytest.warns(UserWarning, match="words run to 26.000 s but the motion"):
-        run_stages(plan)
+    run_stages(plan)
     ing = plan.store.path("ingest", plan.key("ingest"))
+    (warning,) = read_manifest(ing)["warnings"]
+    assert "Recording_001.json: words run to 26.000 s but the motion" in warning
     clips = pd.read_parquet(ing / "clips.parquet")
     assert clips.loc[0, "frames"] == 75 and abs(clips.loc[0, "fps"] - 120) < 0.01
     words = pd.read_parquet(ing / "words.parquet")
@@ -153,8 +155,8 @@ def test_missing_transcript_is_an_error_by_default_and_a_warning_on_request(shar
     corpus = _trinity(tmp_path / "corpus", _cmu(shared_data), None)
     _expect_clean_failure(tmp_path, corpus, "Recording_001.bvh", line=False, match="no transcript")
     plan = _plan(tmp_path / "store2", corpus, "data.missing_transcript=warn")
-    with pytest.warns(UserWarning, match="no transcript"):
-        execute(plan, "ingest")
+    (warning,) = read_manifest(execute(plan, "ingest").path)["warnings"]
+    assert "Recording_001.bvh: no transcript for this clip" in warning
 
 
 def test_transcript_overrun_can_be_an_error(shared_data, tmp_path):
@@ -177,3 +179,37 @@ def _expect_clean_failure(tmp_path: Path, corpus: Path, name: str, line: bool, m
         assert match in message
     assert not plan.store.path("ingest", plan.key("ingest")).exists()
     assert not list((plan.store.root / "ingest").glob(".tmp-*"))
+
+
+def test_two_motion_files_with_one_clip_name_are_refused_naming_both(shared_data, tmp_path):
+    corpus = _trinity(tmp_path / "corpus", _cmu(shared_data), GOOD_JSON, name="TestSeq001")
+    _trinity(tmp_path / "corpus", _cmu(shared_data), None, name="Recording_001")
+    (corpus / "Motion" / "old").mkdir()
+    shutil.copy(corpus / "Motion" / "TestSeq001.bvh", corpus / "Motion" / "old" / "TestSeq001.bvh")
+    # Found while planning (the corpus files are hashed for ingest's key), before any stage runs.
+    with pytest.raises(InputError) as err:
+        _plan(tmp_path / "store", corpus, "data.motion_glob=Motion/**/*.bvh")
+    message = str(err.value)
+    assert f"clip 'TestSeq001' has two motion files, {corpus / 'Motion' / 'TestSeq001.bvh'} and " \
+           f"{corpus / 'Motion' / 'old' / 'TestSeq001.bvh'}" in message and "data.motion_glob" in message
+    (corpus / "Motion" / "old" / "TestSeq001.bvh").unlink()
+    (corpus / "Transcripts" / "old").mkdir()
+    (corpus / "Transcripts" / "old" / "TestSeq001.json").write_text(GOOD_JSON)
+    with pytest.raises(InputError, match=r"clip 'TestSeq001' has two transcript files"):
+        _plan(tmp_path / "store", corpus, "data.transcript_glob=Transcripts/**/*.json")
+
+
+def test_each_overrunning_transcript_is_reported_once_without_a_source_line(shared_data, tmp_path, prefect_env):
+    corpus = tmp_path / "beat"
+    corpus.mkdir()
+    names = ["2_scott_0_1_1", "2_scott_0_2_2", "2_scott_0_3_3"]
+    for name in names:
+        shutil.copy(shared_data / "cmu" / "example.bvh", corpus / f"{name}.bvh")
+        shutil.copy(shared_data / "beat2_textgrid" / "2_scott_0_1_1.TextGrid", corpus / f"{name}.TextGrid")
+    r = g2v("run", "full-pipeline", "--until", "ingest", "--params", str(TINY), "--store", str(tmp_path / "s"),
+            "--set", f"data.corpus={corpus}", "--set", "data.val=0", "--set", "data.test=0", env=prefect_env)
+    assert r.returncode == 0, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 3, r.stderr
+    for line, name in zip(lines, names):
+        assert line.startswith(f"g2v: [ingest] warning: {corpus / name}.TextGrid: words run to ")

@@ -261,6 +261,7 @@ class ExperimentRun:
                     self.finish_point(pp, run_in_process(pp))
             elif todo:
                 from g2v.engine.prefect_env import configure
+                self.store.ensure()  # Prefect's home goes inside the store, which must exist first
                 configure(self.store.root / ".prefect")  # before Prefect is first imported
                 from flows.experiment import run_parallel
                 run_parallel(self.folder.name, todo, workers,

@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -33,12 +32,13 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _problem(policy: str, what: str, message: str) -> None:
+def _problem(ctx, policy: str, what: str, message: str) -> None:
+    """A data problem the params say to stop at (error) or to report and go on (warn: once per clip)."""
     if policy == "error":
         raise InputError(what, message)
     if policy != "warn":
         raise ParamError(f"expected 'error' or 'warn', got '{policy}'")
-    warnings.warn(f"{what}: {message}", stacklevel=2)
+    ctx.warn(f"{what}: {message}")
 
 
 def _demo_corpus(data: dict, out: Path) -> tuple[Path, dict]:
@@ -74,12 +74,12 @@ def run(ctx) -> dict:
         write_motion_table(ctx.out / "motion" / f"{c.clip}.parquet", motion)
         words = pd.DataFrame(columns=["clip", "word", "norm", "start", "end"])
         if c.transcript is None:
-            _problem(data["missing_transcript"], str(c.motion), "no transcript for this clip "
+            _problem(ctx, data["missing_transcript"], str(c.motion), "no transcript for this clip "
                      f"(looked for {c.clip} under {', '.join(patterns(data, root)[1])})")
         else:
             words = words_table(c.clip, read_transcript(c.transcript, fmt))
             if len(words) and float(words["end"].max()) > motion.duration + 1e-6:
-                _problem(data["transcript_overrun"], str(c.transcript),
+                _problem(ctx, data["transcript_overrun"], str(c.transcript),
                          f"words run to {float(words['end'].max()):.3f} s but the motion "
                          f"({c.motion.name}) lasts {motion.duration:.3f} s")
         word_tables.append(words)
