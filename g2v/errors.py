@@ -12,6 +12,7 @@ class InputError(ValueError):
         self.path = str(path) if path is not None else None
         self.line = line
         self.frame = frame
+        self.message = message
         where = self.path or "<input>"
         if line is not None:
             where += f":{line}"

@@ -259,8 +259,13 @@ def test_bad_json_syntax_names_line(tmp_path: Path) -> None:
 
 def test_google_time_not_a_number(tmp_path: Path) -> None:
     path = _google(tmp_path, [_word(), _word(start="abc")])
-    err = _raises(path, r"result 0, word 1 .*not a duration")
-    assert err.line is None
+    _raises(path, r"result 0, word 1 .*not a duration", line=1)
+    # A structure error names the line where the offending entry starts.
+    path.write_text(json.dumps([{"alternatives": [{"words": [_word(), _word(start="abc")]}]}], indent=1))
+    lines = path.read_text().splitlines()
+    entry = next(i for i, row in enumerate(lines, start=1) if '"abc"' in row) - 1
+    assert lines[entry - 1].strip() == "{"
+    _raises(path, r"result 0, word 1 .*not a duration", line=entry)
 
 
 def test_google_end_before_start(tmp_path: Path) -> None:

@@ -236,6 +236,9 @@ def parse_bvh_text(text: str, path: str = "<string>") -> Motion:
     return _parse_bvh_bytes(text.encode("utf-8"), path)
 
 
+# Real skeletons nest 10-30 joints deep (fingers included).
+MAX_DEPTH = 256
+
 _MOTION_LINE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.MULTILINE)
 
 
@@ -303,7 +306,10 @@ def _parse_hierarchy(header: str, path: str, motion_found: bool) -> Skeleton:
 
     joints: list[Joint] = []
 
-    def parse_joint(parent: int, keyword_line: int) -> None:
+    def parse_joint(parent: int, keyword_line: int, depth: int = 1) -> None:
+        if depth > MAX_DEPTH:
+            # Recursion is one Python frame per level: refuse before the interpreter's stack runs out.
+            raise InputError(path, f"joints nested more than {MAX_DEPTH} levels deep", line=keyword_line)
         name, line = take("a joint name")
         if name in ("{", "}"):
             raise InputError(path, f"expected a joint name, found {name!r}", line=line)
@@ -351,7 +357,7 @@ def _parse_hierarchy(header: str, path: str, motion_found: bool) -> Skeleton:
                 return
             if tok == "JOINT":
                 take("JOINT")
-                parse_joint(index, line)
+                parse_joint(index, line, depth + 1)
             elif tok == "End":
                 take("End")
                 site, sline = take("'Site' after 'End'")
@@ -403,6 +409,8 @@ def _parse_motion_header(data: _Bytes, after_motion: int, motion_line: int,
                          path: str) -> tuple[int, float, int, int]:
     pos = data.find(b"\n", after_motion)
     pos = len(data) if pos < 0 else pos + 1
+    if pos >= len(data):
+        raise InputError(path, "file ends after MOTION; expected 'Frames: <count>'", line=motion_line)
     line = motion_line + 1
     text, pos2 = _line_at(data, pos)
     while text == "" and pos2 < len(data):  # blank lines between MOTION and Frames:
@@ -417,6 +425,8 @@ def _parse_motion_header(data: _Bytes, after_motion: int, motion_line: int,
         raise InputError(path, f"Frames: {m.group(1)!r} is not a whole number", line=line) from None
     if n_frames < 0:
         raise InputError(path, f"Frames: {n_frames} is negative", line=line)
+    if pos2 >= len(data):
+        raise InputError(path, "file ends after 'Frames:'; expected 'Frame Time: <seconds>'", line=line)
     pos, line = pos2, line + 1
     text, pos2 = _line_at(data, pos)
     m = re.fullmatch(r"Frame\s+Time:\s*(\S+)", text)
@@ -438,11 +448,20 @@ _PIECE_BYTES = 4 << 20
 _WORKERS = 2
 
 
+def _room_for_rows(data: _Bytes, start: int, n_channels: int) -> int:
+    """The most rows the rest of the file could hold: a row of C values takes at least 2C bytes (one digit
+    and one separator or newline each), so no more than that is ever allocated, whatever Frames: says."""
+    if n_channels == 0:
+        return 0
+    return (len(data) - start + 1) // (2 * n_channels)
+
+
 def _parse_values(data: _Bytes, start: int, first_line: int, n_frames: int, n_channels: int,
                   path: str) -> np.ndarray:
-    values = _parse_values_fast(data, start, n_frames, n_channels)
-    if values is not None:
-        return values
+    if n_frames <= _room_for_rows(data, start, n_channels):
+        values = _parse_values_fast(data, start, n_frames, n_channels)
+        if values is not None:
+            return values
     return _parse_values_careful(data, start, first_line, n_frames, n_channels, path)
 
 
@@ -549,7 +568,7 @@ def _parse_values_careful(data: _Bytes, start: int, first_line: int, n_frames: i
 
     Lines are taken one at a time from the bytes, so memory stays at the values array however bad the file.
     """
-    out = np.empty((n_frames, n_channels), dtype=np.float64)
+    out = np.empty((min(n_frames, _room_for_rows(data, start, n_channels)), n_channels), dtype=np.float64)
     row = 0
     lineno = first_line - 1
     pos = start
@@ -580,7 +599,7 @@ def _parse_values_careful(data: _Bytes, start: int, first_line: int, n_frames: i
         row += 1
     if row < n_frames:
         raise InputError(path, f"motion is truncated: 'Frames: {n_frames}' but only {row} rows found",
-                         line=max(lineno, first_line))
+                         line=max(lineno, 1))  # the last line there is
     return out
 
 

@@ -14,15 +14,16 @@ Formats (see REFERENCE.md section 1):
 :func:`read_transcript` picks the reader from the extension and the content; :func:`words_table`
 turns a transcript into normalised vocabulary pieces for one clip.
 
-Every malformed file raises one :class:`g2v.errors.InputError` naming the file, the line where the
-format has lines (TSV, TextGrid, JSON syntax errors) or the entry index (JSON structure), and what
-was expected. Times must be finite, non-negative numbers with end >= start; zero-length words are
+Every malformed file raises one :class:`g2v.errors.InputError` naming the file, the line (for a
+JSON structure error, the line where the offending object or list starts, with its entry index) and
+what was expected. Times must be finite, non-negative numbers with end >= start; zero-length words are
 allowed.
 """
 from __future__ import annotations
 
 import bisect
 import json
+import json.scanner
 import math
 import re
 from collections.abc import Callable, Sequence
@@ -55,6 +56,8 @@ def _read_text(path: PathLike) -> str:
         raise InputError(path, "file not found") from None
     except IsADirectoryError:
         raise InputError(path, "expected a file, found a directory") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read the file ({exc.strerror or exc})") from None
     if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
         encoding = "utf-16"
     else:
@@ -62,9 +65,9 @@ def _read_text(path: PathLike) -> str:
     try:
         return raw.decode(encoding)
     except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1 if encoding == "utf-8-sig" else None
+        before = raw[: exc.start].decode(encoding, errors="replace")
         raise InputError(path, f"not valid {encoding.removesuffix('-sig')} text ({exc.reason})",
-                         line=line) from None
+                         line=before.count("\n") + 1) from None
 
 
 def _check_span(path: PathLike, start: float, end: float, where: str,
@@ -98,15 +101,129 @@ def _split_span(start: float, end: float, n: int) -> list[tuple[float, float]]:
     return [(bounds[i], bounds[i + 1]) for i in range(n)]
 
 
+_MAX_JSON_DEPTH = 200  # real transcripts nest 5 deep; Python's decoder overflows its stack near 1000
+
+
 def _load_json(path: PathLike, text: str) -> object:
+    depth_line = _too_deep(text)
+    if depth_line is not None:
+        raise InputError(path, f"JSON nested more than {_MAX_JSON_DEPTH} levels deep", line=depth_line)
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(path, f"invalid JSON ({exc.msg}, column {exc.colno})", line=exc.lineno) from None
+    except (RecursionError, ValueError) as exc:  # ValueError: an integer of more than 4300 digits
+        raise InputError(path, f"invalid JSON ({exc})", line=1) from None
+
+
+def _too_deep(text: str) -> int | None:
+    """The line where brackets first nest deeper than _MAX_JSON_DEPTH, or None (strings skipped)."""
+    if text.count("[") + text.count("{") <= _MAX_JSON_DEPTH:
+        return None
+    depth, in_string, escaped = 0, False, False
+    for i, ch in enumerate(text):
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            if depth > _MAX_JSON_DEPTH:
+                return text.count("\n", 0, i) + 1
+        elif ch in "]}":
+            depth -= 1
+    return None
+
+
+class _LinedList(list):
+    line: int
+
+
+class _LinedDict(dict):
+    line: int
+
+
+def _json_with_lines(text: str) -> object:
+    """The same JSON, with every list and object knowing the line it starts on.
+
+    Python's fast decoder keeps no positions; its pure-Python scanner calls replaceable hooks for objects
+    and arrays, so those record where each one began. Slower, so only used to place an error.
+    """
+    newlines = [m.start() for m in re.finditer("\n", text)]
+
+    def line_at(pos: int) -> int:
+        return bisect.bisect_left(newlines, pos) + 1
+
+    def parse_object(s_and_end, strict, scan_once, object_hook, object_pairs_hook, memo=None):
+        obj, end = json.decoder.JSONObject(s_and_end, strict, scan_once, object_hook, object_pairs_hook, memo)
+        out = _LinedDict(obj)
+        out.line = line_at(s_and_end[1] - 1)
+        return out, end
+
+    def parse_array(s_and_end, scan_once):
+        values, end = json.decoder.JSONArray(s_and_end, scan_once)
+        out = _LinedList(values)
+        out.line = line_at(s_and_end[1] - 1)
+        return out, end
+
+    decoder = json.JSONDecoder()
+    decoder.parse_object, decoder.parse_array = parse_object, parse_array
+    decoder.scan_once = json.scanner.py_make_scanner(decoder)
+    return decoder.decode(text)
+
+
+def _line(*nodes: object) -> int | None:
+    """The line of the innermost node that knows it (after _json_with_lines), else None."""
+    for node in nodes:
+        line = getattr(node, "line", None)
+        if line is not None:
+            return line
+    return None
+
+
+def _with_lines(path: PathLike, text: str, data: object, build: Callable, *args) -> pd.DataFrame:
+    """build(path, data, *args); a structure error it raises is raised again with the line it is on."""
+    try:
+        return build(path, data, *args)
+    except InputError as exc:
+        if exc.line is not None:
+            raise
+        first = exc
+    try:
+        build(path, _json_with_lines(text), *args)
+    except InputError as exc:
+        if exc.line is not None:
+            raise exc from None
+    # A top-level value that is not a list or object has no line of its own: the first line with text.
+    line = next((i for i, row in enumerate(text.split("\n"), start=1) if row.strip()), 1)
+    raise InputError(path, first.message, line=line) from None
+
+
+def _check_text(path: PathLike, word: str, where: str, line: int | None) -> None:
+    """JSON escapes can spell a lone UTF-16 surrogate ("\\ud800"), which is no text: nothing downstream can
+    store or print it."""
+    try:
+        word.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raise InputError(path, f"{where}: the word has an unpaired surrogate {word[exc.start]!r}; expected text",
+                         line=line) from None
 
 
 def _is_number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _seconds(value: object) -> float:
+    """A JSON number as float; integers too large for a float are infinite (refused by _check_span)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 # -------------------------------------------------------------------------------------------------
@@ -116,35 +233,39 @@ _GOOGLE_TIME = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|nan|i
                           re.IGNORECASE)
 
 
-def _google_time(path: PathLike, value: object, where: str) -> float:
+def _google_time(path: PathLike, value: object, where: str, line: int | None) -> float:
     """Seconds from "1.300s" / "6s" (REST JSON), {"seconds": "1", "nanos": 3e8} (protobuf) or a number."""
     if isinstance(value, str):
         match = _GOOGLE_TIME.match(value)
         if match is None:
-            raise InputError(path, f"{where}: time {value!r} is not a duration; expected a string like "
-                                   '"1.300s"')
+            raise InputError(path, f"{where}: time {value[:40]!r} is not a duration; expected a string like "
+                                   '"1.300s"', line=line)
         return float(match.group(1))
     if _is_number(value):
-        return float(value)
+        return _seconds(value)
     if isinstance(value, dict) and set(value) <= {"seconds", "nanos"}:
         # Protobuf JSON leaves out zero fields, so a missing part counts as 0.
-        try:
-            return float(value.get("seconds", 0)) + float(value.get("nanos", 0)) * 1e-9
-        except (TypeError, ValueError):
-            pass
-    raise InputError(path, f"{where}: time {value!r} is not a duration; expected a string like "
-                           '"1.300s"')
+        parts = [value.get("seconds", 0), value.get("nanos", 0)]
+        if all(_is_number(p) or isinstance(p, str) for p in parts):
+            try:
+                seconds, nanos = (_seconds(p) if _is_number(p) else float(p) for p in parts)
+                return seconds + nanos * 1e-9
+            except ValueError:
+                pass
+    raise InputError(path, f"{where}: time {str(value)[:40]} is not a duration; expected a string like "
+                           '"1.300s"', line=line)
 
 
 def _google_results(path: PathLike, data: object) -> list:
     """The list of result segments, bare or wrapped in {"results": ...} / {"response": {"results": ...}}."""
+    outer = data
     if isinstance(data, dict) and isinstance(data.get("response"), dict):
         data = data["response"]
     if isinstance(data, dict) and "results" in data:
         data = data["results"]
     if not isinstance(data, list):
         raise InputError(path, "expected a list of Google Speech-to-Text results "
-                               '([{"alternatives": [{"words": [...]}]}, ...])')
+                               '([{"alternatives": [{"words": [...]}]}, ...])', line=_line(data, outer))
     return data
 
 
@@ -152,34 +273,40 @@ def _google_from_data(path: PathLike, data: object) -> pd.DataFrame:
     words: list[str] = []
     starts: list[float] = []
     ends: list[float] = []
-    for s, segment in enumerate(_google_results(path, data)):
+    results = _google_results(path, data)
+    for s, segment in enumerate(results):
         if not isinstance(segment, dict):
-            raise InputError(path, f"result {s}: expected an object with \"alternatives\"")
+            raise InputError(path, f"result {s}: expected an object with \"alternatives\"",
+                             line=_line(segment, results))
         alternatives = segment.get("alternatives", [])
         if not isinstance(alternatives, list):
-            raise InputError(path, f"result {s}: \"alternatives\" must be a list")
+            raise InputError(path, f"result {s}: \"alternatives\" must be a list", line=_line(segment))
         if not alternatives:
             continue
         best = alternatives[0]
         if not isinstance(best, dict):
-            raise InputError(path, f"result {s}, alternative 0: expected an object")
+            raise InputError(path, f"result {s}, alternative 0: expected an object",
+                             line=_line(best, alternatives))
         entries = best.get("words", [])
         if not isinstance(entries, list):
-            raise InputError(path, f"result {s}: \"words\" must be a list")
+            raise InputError(path, f"result {s}: \"words\" must be a list", line=_line(best))
         for w, entry in enumerate(entries):
             where = f"result {s}, word {w}"
+            line = _line(entry, entries)
             if not isinstance(entry, dict):
-                raise InputError(path, f"{where}: expected an object with word, start_time, end_time")
+                raise InputError(path, f"{where}: expected an object with word, start_time, end_time", line=line)
             word = entry.get("word")
             if not isinstance(word, str) or not word.strip():
-                raise InputError(path, f"{where}: expected a non-empty \"word\" string, got {word!r}")
+                raise InputError(path, f"{where}: expected a non-empty \"word\" string, got {str(word)[:40]}",
+                                 line=line)
+            _check_text(path, word, where, line)
             times = []
             for snake, camel in (("start_time", "startTime"), ("end_time", "endTime")):
                 value = entry.get(snake, entry.get(camel))
                 if value is None:
-                    raise InputError(path, f"{where} ({word!r}): missing \"{snake}\"")
-                times.append(_google_time(path, value, f"{where} ({word!r})"))
-            _check_span(path, times[0], times[1], f"{where} ({word!r})")
+                    raise InputError(path, f"{where} ({word!r}): missing \"{snake}\"", line=line)
+                times.append(_google_time(path, value, f"{where} ({word!r})", _line(value, entry)))
+            _check_span(path, times[0], times[1], f"{where} ({word!r})", line=line)
             words.append(word.strip())
             starts.append(times[0])
             ends.append(times[1])
@@ -194,12 +321,14 @@ def read_google_json(path: PathLike) -> pd.DataFrame:
     {"seconds", "nanos"} objects or plain numbers; ``start_time`` and ``startTime`` spellings are
     both accepted, and so are {"results": [...]} and {"response": {"results": [...]}} wrappers.
     """
-    return _google_from_data(path, _load_json(path, _read_text(path)))
+    text = _read_text(path)
+    return _with_lines(path, text, _load_json(path, text), _google_from_data)
 
 
 # -------------------------------------------------------------------------------------------------
 # start end word(s) lines
 
+_LINE_END = re.compile(r"\r\n|\r|\n")
 _TSV_HEADERS = ({"start", "start_time", "begin"}, {"end", "end_time", "stop"})
 
 
@@ -208,7 +337,9 @@ def _tsv_from_text(path: PathLike, text: str) -> pd.DataFrame:
     starts: list[float] = []
     ends: list[float] = []
     first = True
-    for lineno, raw in enumerate(text.splitlines(), start=1):
+    # Lines end at \n, \r\n or \r only: str.splitlines also breaks at form feeds and other separators,
+    # which would number lines differently from any editor.
+    for lineno, raw in enumerate(_LINE_END.split(text), start=1):
         line = raw.strip()
         if not line:
             continue
@@ -297,7 +428,7 @@ class _TokenStream:
 
     def count(self, what: str) -> int:
         value, line = self.number(what)
-        if value != int(value) or value < 0:
+        if not math.isfinite(value) or value != int(value) or value < 0:
             raise InputError(self.path, f"expected {what} (a whole number >= 0), found {value}",
                              line=line)
         return int(value)
@@ -311,23 +442,29 @@ class _Tier:
     cls: str
     name: str
     entries: list[tuple[float, float, str, int]]  # (xmin, xmax, text, line); TextTier: xmin == xmax
+    line: int  # of its class
 
 
-def _textgrid_tiers(path: PathLike, text: str) -> list[_Tier]:
+def _textgrid_tiers(path: PathLike, text: str) -> tuple[list[_Tier], int]:
+    """The tiers, and the line that says how many there are (where a missing tier is reported)."""
     stream = _TokenStream(path, text)
     file_type = stream.string('File type = "ooTextFile"')
     if not file_type.startswith("ooTextFile"):
-        raise InputError(path, f'file type is "{file_type}"; expected "ooTextFile" (binary TextGrids '
-                               "are not supported)", line=1)
+        raise InputError(path, f'file type is "{file_type[:40]}"; expected "ooTextFile" (binary TextGrids '
+                               "are not supported)", line=stream.tokens[0].line)
     object_class = stream.string('Object class = "TextGrid"')
     if object_class != "TextGrid":
-        raise InputError(path, f'object class is "{object_class}"; expected "TextGrid"')
+        raise InputError(path, f'object class is "{object_class[:40]}"; expected "TextGrid"',
+                         line=stream.tokens[1].line)
     stream.number("the TextGrid's xmin")
     stream.number("the TextGrid's xmax")
     if stream.flag("tiers? <exists>") == "<absent>":
-        return []
+        return [], stream.tokens[stream.pos - 1].line
     tiers = []
-    for _ in range(stream.count("the number of tiers")):
+    n_tiers = stream.count("the number of tiers")
+    size_line = stream.tokens[stream.pos - 1].line
+    for _ in range(n_tiers):
+        cls_line = stream.tokens[stream.pos].line if stream.pos < len(stream.tokens) else stream.last_line
         cls = stream.string('a tier class ("IntervalTier" or "TextTier")')
         name = stream.string("a tier name")
         stream.number(f"tier {name!r} xmin")
@@ -343,13 +480,13 @@ def _textgrid_tiers(path: PathLike, text: str) -> list[_Tier]:
                 time, line = stream.number(f"a point time in tier {name!r}")
                 entries.append((time, time, stream.string(f"a point mark in tier {name!r}"), line))
         else:
-            raise InputError(path, f'tier {name!r} has class "{cls}"; expected "IntervalTier" or '
-                                   '"TextTier"')
-        tiers.append(_Tier(cls, name, entries))
-    return tiers
+            raise InputError(path, f'tier {name[:40]!r} has class "{cls[:40]}"; expected "IntervalTier" or '
+                                   '"TextTier"', line=cls_line)
+        tiers.append(_Tier(cls, name, entries, cls_line))
+    return tiers, size_line
 
 
-def _select_tier(path: PathLike, tiers: list[_Tier], tier: str) -> _Tier:
+def _select_tier(path: PathLike, tiers: list[_Tier], size_line: int, tier: str) -> _Tier:
     """The tier named `tier`; failing that, the one tier named "<speaker> - `tier`" (MFA 2 output)."""
     exact = [t for t in tiers if t.name == tier]
     if not exact:
@@ -358,14 +495,15 @@ def _select_tier(path: PathLike, tiers: list[_Tier], tier: str) -> _Tier:
     if len(exact) != 1:
         problem = "no tier" if not exact else "several tiers"
         raise InputError(path, f'{problem} named "{tier}"; expected one IntervalTier "{tier}"; tiers '
-                               f"found: {found}")
+                               f"found: {found}", line=size_line if not exact else exact[1].line)
     if exact[0].cls != "IntervalTier":
-        raise InputError(path, f'tier "{exact[0].name}" is a {exact[0].cls}; expected an IntervalTier')
+        raise InputError(path, f'tier "{exact[0].name}" is a {exact[0].cls}; expected an IntervalTier',
+                         line=exact[0].line)
     return exact[0]
 
 
 def _textgrid_from_text(path: PathLike, text: str, tier: str = "words") -> pd.DataFrame:
-    chosen = _select_tier(path, _textgrid_tiers(path, text), tier)
+    chosen = _select_tier(path, *_textgrid_tiers(path, text), tier)
     words: list[str] = []
     starts: list[float] = []
     ends: list[float] = []
@@ -397,26 +535,32 @@ def _gentle_from_data(path: PathLike, data: object, unaligned: str = "interpolat
     if unaligned not in GENTLE_UNALIGNED:
         raise ValueError(f"unaligned must be one of {GENTLE_UNALIGNED}, got {unaligned!r}")
     if not isinstance(data, dict) or not isinstance(data.get("words"), list):
-        raise InputError(path, 'expected a Gentle alignment object {"transcript": ..., "words": [...]}')
+        raise InputError(path, 'expected a Gentle alignment object {"transcript": ..., "words": [...]}',
+                         line=_line(data))
+    entries = data["words"]
     words: list[str] = []
     spans: list[tuple[float, float] | None] = []
-    for i, entry in enumerate(data["words"]):
+    for i, entry in enumerate(entries):
         where = f"word entry {i}"
+        line = _line(entry, entries)
         if not isinstance(entry, dict):
-            raise InputError(path, f"{where}: expected an object with \"word\" and \"case\"")
+            raise InputError(path, f"{where}: expected an object with \"word\" and \"case\"", line=line)
         word = entry.get("word")
         if not isinstance(word, str) or not word.strip():
-            raise InputError(path, f"{where}: expected a non-empty \"word\" string, got {word!r}")
+            raise InputError(path, f"{where}: expected a non-empty \"word\" string, got {str(word)[:40]}",
+                             line=line)
+        _check_text(path, word, where, line)
         has = [key in entry for key in ("start", "end")]
         if entry.get("case") == "success" and not all(has):
-            raise InputError(path, f"{where} ({word!r}): case \"success\" but no start/end times")
+            raise InputError(path, f"{where} ({word!r}): case \"success\" but no start/end times", line=line)
         if any(has) and not all(has):
-            raise InputError(path, f"{where} ({word!r}): has only one of start/end; expected both")
+            raise InputError(path, f"{where} ({word!r}): has only one of start/end; expected both", line=line)
         if all(has):
             start, end = entry["start"], entry["end"]
             if not (_is_number(start) and _is_number(end)):
-                raise InputError(path, f"{where} ({word!r}): start/end {start!r}/{end!r} are not numbers")
-            _check_span(path, float(start), float(end), f"{where} ({word!r})")
+                raise InputError(path, f"{where} ({word!r}): start/end {str(start)[:20]}/{str(end)[:20]} are not "
+                                       "numbers", line=line)
+            _check_span(path, _seconds(start), _seconds(end), f"{where} ({word!r})", line=line)
             spans.append((float(start), float(end)))
         else:
             spans.append(None)
@@ -424,11 +568,12 @@ def _gentle_from_data(path: PathLike, data: object, unaligned: str = "interpolat
     if unaligned == "skip":
         kept = [(w, s) for w, s in zip(words, spans) if s is not None]
         return _table([w for w, _ in kept], [s[0] for _, s in kept], [s[1] for _, s in kept])
-    filled = _fill_unaligned(path, spans)
+    filled = _fill_unaligned(path, spans, _line(entries))
     return _table(words, [s for s, _ in filled], [e for _, e in filled])
 
 
-def _fill_unaligned(path: PathLike, spans: list[tuple[float, float] | None]) -> list[tuple[float, float]]:
+def _fill_unaligned(path: PathLike, spans: list[tuple[float, float] | None],
+                    line: int | None = None) -> list[tuple[float, float]]:
     """Give each run of untimed words the gap between its timed neighbours, split evenly.
 
     Gentle leaves words it could not find in the audio untimed; they were still spoken (or at least
@@ -438,7 +583,8 @@ def _fill_unaligned(path: PathLike, spans: list[tuple[float, float] | None]) -> 
     """
     timed = [i for i, s in enumerate(spans) if s is not None]
     if spans and not timed:
-        raise InputError(path, "no word entry has start/end times; expected at least one aligned word")
+        raise InputError(path, "no word entry has start/end times; expected at least one aligned word",
+                         line=line)
     filled: list[tuple[float, float]] = []
     i = 0
     while i < len(spans):
@@ -468,7 +614,8 @@ def read_gentle_json(path: PathLike, unaligned: str = "interpolate") -> pd.DataF
     interpolated spans (see ``_fill_unaligned``) with ``unaligned="interpolate"`` (the default, so
     the translator still sees every written word), or dropped with ``unaligned="skip"``.
     """
-    return _gentle_from_data(path, _load_json(path, _read_text(path)), unaligned)
+    text = _read_text(path)
+    return _with_lines(path, text, _load_json(path, text), _gentle_from_data, unaligned)
 
 
 # -------------------------------------------------------------------------------------------------
@@ -509,11 +656,11 @@ def read_transcript(path: PathLike, fmt: str = "auto") -> pd.DataFrame:
         data = _load_json(path, text)
         kind = _json_kind(data)
         if kind == "google":
-            return _google_from_data(path, data)
+            return _with_lines(path, text, data, _google_from_data)
         if kind == "gentle":
-            return _gentle_from_data(path, data)
+            return _with_lines(path, text, data, _gentle_from_data)
         raise InputError(path, "JSON is neither Google Speech-to-Text (a list of results) nor Gentle "
-                               '({"words": [...]})')
+                               '({"words": [...]})', line=1)
     if head.startswith("File type") and "ooTextFile" in head.split("\n", 1)[0]:
         return _textgrid_from_text(path, text)
     return _tsv_from_text(path, text)
