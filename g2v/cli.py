@@ -49,8 +49,11 @@ def cmd_run(args) -> int:
     plan.store.ensure()  # Prefect's home goes inside: the store (and its marker) must exist first
     configure(plan.store.root / ".prefect")
     from flows.full_pipeline import full_pipeline
-    full_pipeline(params_file=args.params, overrides=args.overrides, store=str(plan.store.root),
-                  until=args.until, force=args.force)
+    # Claimed from now, not only once the flow starts: Prefect's start-up takes seconds, in which a gc could
+    # remove what this run is about to reuse.
+    with plan.store.claim(plan.artifacts):
+        full_pipeline(params_file=args.params, overrides=args.overrides, store=str(plan.store.root),
+                      until=args.until, force=args.force)
     print(f"done in {time.perf_counter() - t0:.2f}s")
     return 0
 
@@ -101,13 +104,19 @@ def cmd_show(args) -> int:
         raise ParamError(f"unknown stage '{args.stage}' (stages: {', '.join(plan.order)})")
     sp = plan.stages[args.stage]
     art = plan.store.path(args.stage, sp.key)
-    if not plan.store.is_complete(args.stage, sp.key):
+    verdict = plan.store.check(args.stage, sp.key)
+    if verdict.state == "missing":
         link = plan.store.latest(args.stage)
         if not link.exists():
             print(f"{args.stage}: no artifact yet; run `g2v run full-pipeline --until {args.stage}`")
             return 1
         art = link.resolve()
+        verdict = plan.store.check_dir(art)
         print(f"(the current params' artifact is missing; showing the last run's)")
+    if not verdict.ok:
+        # Reading a damaged Parquet file ends in a Thrift error that says nothing about why.
+        print(f"{args.stage} {art.name}: {verdict.reason}; `g2v run full-pipeline` sets it aside and recomputes it")
+        return 1
     m = read_manifest(art) or {}
     print(f"{args.stage}  {m.get('key', '')[:16]}  {art}")
     if m.get("metrics"):

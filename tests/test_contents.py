@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from g2v.engine import contents
 from g2v.engine.plan import status
 from g2v.engine.runner import execute, run_stages
 from g2v.engine.session import open_plan
@@ -53,6 +52,8 @@ def test_flipped_bytes_mark_the_stage_stale_and_the_damaged_artifact_is_set_asid
     rows = _rows(plan)
     assert [n for n, r in rows.items() if not r["up_to_date"]] == ["chunk"]
     assert rows["chunk"]["reasons"] == ["content changed: chunks.parquet"]
+    r = g2v("show", "chunk", "--params", str(TINY), "--store", str(plan.store.root))
+    assert r.returncode == 1 and "content changed: chunks.parquet" in r.stdout, r.stdout + r.stderr
     assert _ran(run_stages(plan)) == ["chunk"]
     # Recomputed from the same inputs: the same bytes as before the damage.
     assert (art / "chunks.parquet").read_bytes() == original
@@ -108,6 +109,8 @@ def test_generate_refuses_models_behind_damaged_data(store_copy):
 
 
 def test_unchanged_files_are_not_read_again_and_a_touch_changes_nothing(store_copy, monkeypatch):
+    from g2v.engine import contents
+
     plan = open_plan(TINY, [], store_copy)
     status(plan)  # the copy has new inodes: this check reads every file once and remembers them
     reads = []
