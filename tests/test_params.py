@@ -5,12 +5,13 @@ import pytest
 
 from g2v import params as P
 from g2v.errors import ParamError
-from g2v.params_schema import RULES
 
 from conftest import TINY, g2v
 
 
 def test_every_key_of_params_yaml_has_a_rule_and_every_rule_a_key():
+    from g2v.params_schema import RULES
+
     keys = set(P.flatten(P.load_defaults()))
     assert keys - set(RULES) == set(), "keys without a rule in g2v/params_schema.py"
     assert set(RULES) - keys == set(), "rules for keys params.yaml lacks"

@@ -14,9 +14,11 @@ import pytest
 from g2v.engine.plan import status
 from g2v.engine.runner import run_stages
 from g2v.engine.session import open_plan
-from g2v.engine.store import MARKER, Store
+from g2v.engine.store import Store
 
 from conftest import ROOT, TINY, g2v
+
+MARKER = ".g2v-store"
 
 
 def _photos(root: Path) -> Path:
@@ -53,7 +55,9 @@ def test_status_and_gc_on_a_new_folder_create_nothing(tmp_path):
 
 
 def test_a_new_store_gets_its_marker_and_an_older_store_is_adopted(built_store, tmp_path):
-    assert (built_store / MARKER).is_file()
+    from g2v.engine import store as store_module
+
+    assert store_module.MARKER == MARKER and (built_store / MARKER).is_file()
     old = tmp_path / "old"
     for stage in ("ingest", "preprocess"):
         src = next((built_store / stage).iterdir())
