@@ -58,7 +58,8 @@ def test_run_prints_a_line_per_stage_and_skips_prefect_when_cached(prefect_env, 
 
 def test_bad_params_and_failed_stage_exit_nonzero_with_one_line(prefect_env, tmp_path, shared_data):
     r = g2v("run", "full-pipeline", "--set", "dae.epochs=many", "--store", str(tmp_path / "a"), env=prefect_env)
-    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "dae.epochs: expected int" in r.stderr
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "dae.epochs: 'many' (--set): a string, not an integer" in r.stderr
     corpus = tmp_path / "corpus" / "Motion"
     corpus.mkdir(parents=True)
     (corpus / "broken.bvh").write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n")

@@ -144,7 +144,7 @@ def test_results_md_bolds_the_best_value_of_each_marked_column(lab):
 # --- definitions and errors --------------------------------------------------------------------------------
 @pytest.mark.parametrize("grid, message", [
     ("vqvae.codebok_size=8,16", "unknown param 'vqvae.codebok_size'; did you mean 'vqvae.codebook_size'"),
-    ("dae.seed=a,b", "dae.seed: expected int"),
+    ("dae.seed=a,b", "dae.seed: 'a' (--set): a string, not an integer"),
     ("dae.seed=1,1", "value '1' is listed twice"),
     ("dae.seed", "expected section.key=v1,v2"),
     ("dae.seed=1,,2", "empty value"),
@@ -219,7 +219,7 @@ def test_table3_with_tiny_settings_gives_four_rows(lab):
 def test_table2_lists_five_chunk_sizes_and_only_the_default_is_done(lab):
     rc, out = experiment(lab, "table2", "--list")
     lines = point_lines(out)
-    assert rc == 0 and [line.split()[-1] for line in lines] == [f"vqvae.chunk_len={n}" for n in (1, 5, 10, 20, 30)]
+    assert rc == 0 and [line.split()[2] for line in lines] == [f"vqvae.chunk_len={n}" for n in (1, 5, 10, 20, 30)]
     # chunk_len 20 with the 120-frame window is the default: the seeds grid already computed it.
     assert [line.split()[1] for line in lines] == ["pending"] * 3 + ["done", "pending"]
     assert not (lab.root / "table2").exists()  # --list writes nothing
@@ -229,6 +229,7 @@ def test_presets_are_well_formed():
     resolved = resolve(PRESETS["table2"].points(), TINY, list(PRESETS["table2"].base))
     assert [p["vqvae"]["chunk_len"] for p in resolved] == [1, 5, 10, 20, 30]
     assert all(p["chunk"]["window_frames"] % p["vqvae"]["chunk_len"] == 0 for p in resolved)
+    assert all(2 * p["generate"]["boundary_frames"] < p["vqvae"]["chunk_len"] for p in resolved)
     assert [p.name for p in PRESETS["table3"].points()] == ["proposed", "no_dae", "hard_vq", "no_vq"]
 
 

@@ -400,7 +400,8 @@ def gentle_json(draw) -> bytes:
 
     words = [entry() for _ in range(draw(st.integers(0, 6)))]
     if shape == "odd shape":
-        data = rnd.choice([[], 3, "x", {"words": 1}, {"words": "w"}, {"words": words + [rnd.choice([1, "w", [], None])]},
+        data = rnd.choice([[], 3, "x", {"words": 1}, {"words": "w"},
+                           {"words": words + [rnd.choice([1, "w", [], None])]},
                            {"words": [{"case": "not-found-in-audio", "word": "a"}]}])
     else:
         data = {"transcript": "t", "words": words}

@@ -189,3 +189,17 @@ def test_baseline_random_is_seeded(built_store, tmp_path):
     for c in stored:
         np.testing.assert_array_equal(again[c], stored[c])
     assert any(not np.allclose(other[c], stored[c]) for c in stored)
+
+
+def test_baseline_random_blends_seams_of_short_chunks(store_copy):
+    """Table II's 5-frame chunks: the 4-frame seam blend does not fit half a chunk, so fewer frames are blended."""
+    from g2v.engine.runner import run_stages
+    from g2v.engine.session import open_plan
+
+    from conftest import TINY
+
+    plan = open_plan(TINY, ["vqvae.chunk_len=5", "generate.boundary_frames=2"], store_copy, until="baseline_random")
+    results = {r.stage: r for r in run_stages(plan)}
+    assert results["baseline_random"].status == "ran"
+    motions = read_system(results["baseline_random"].path)
+    assert motions and all(np.isfinite(m).all() for m in motions.values())

@@ -29,7 +29,15 @@ PRESETS: dict[str, Preset] = {
         "Table II: gesture chunk size n (frames per token) in 1, 5, 10, 20, 30; the paper finds 20 best",
         # A translator window must hold whole chunks: 120 frames (6 s at 20 fps) is a multiple of every n.
         base=("chunk.window_frames=120",),
-        axes=(Axis("vqvae.chunk_len", ("1", "5", "10", "20", "30")),),
+        # The seam blend must stay under half a chunk (g2v.motion.smooth.blend_boundaries): the default 4
+        # frames fit n >= 10; a 5-frame chunk takes 2, and 1-frame chunks have no room for any.
+        named=(
+            Point("vqvae.chunk_len=1", ("vqvae.chunk_len=1", "generate.boundary_frames=0")),
+            Point("vqvae.chunk_len=5", ("vqvae.chunk_len=5", "generate.boundary_frames=2")),
+            Point("vqvae.chunk_len=10", ("vqvae.chunk_len=10",)),
+            Point("vqvae.chunk_len=20", ("vqvae.chunk_len=20",)),
+            Point("vqvae.chunk_len=30", ("vqvae.chunk_len=30",)),
+        ),
     ),
     "table3": Preset(
         "table3",

@@ -10,7 +10,8 @@ Writes: the system layout of g2v.systems:
         pieces.parquet   clip, piece, start_frame, source_clip, source_start (which training chunk went where)
 For each test clip (in sorted order, one seeded numpy Generator for all) whole training chunks are drawn with
 replacement and laid end to end until the clip is covered; the last one is cut. The seams are blended as the
-proposed system's are (BOUNDARY_FRAMES frames either side, g2v.motion.smooth.blend_boundaries) and no
+proposed system's are (BOUNDARY_FRAMES frames either side, fewer in chunks too short to hold them;
+g2v.motion.smooth.blend_boundaries) and no
 Savitzky-Golay pass follows: the generate stage's smoothing is its own choice, and the seams are what would
 otherwise tell this baseline apart by its jumps alone.
 """
@@ -67,7 +68,9 @@ def run(ctx) -> dict:
         F = corpus.clip(clip).frames
         picks = draw_pieces(rng, len(train), F, n)
         feats = chunk_feats[picks].reshape(-1, chunk_feats.shape[-1])[:F]         # (F, 135)
-        motions[clip] = smooth_rotations(rotations_from_features(feats), n, BOUNDARY_FRAMES, 0, 0)
+        # A blend must stay under half a chunk: Table II's 1- and 5-frame chunks have room for 0 and 2.
+        blend = min(BOUNDARY_FRAMES, (n - 1) // 2)
+        motions[clip] = smooth_rotations(rotations_from_features(feats), n, blend, 0, 0)
         pieces += [{"clip": clip, "piece": j, "start_frame": j * n, "source_clip": train["clip"].iloc[k],
                     "source_start": int(train["start_frame"].iloc[k])} for j, k in enumerate(picks)]
     pieces = pd.DataFrame(pieces)
