@@ -154,10 +154,15 @@ class Problem(NamedTuple):
     nearest: object = None
 
 
+def _numbers(*values: object) -> bool:
+    """Cross checks compare numbers; a key set to auto (its stage decides) has nothing to compare yet."""
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
 def _savgol(section: str) -> Callable[[dict], list[Problem]]:
     def check(p: dict) -> list[Problem]:
         window, order = p[section]["savgol_window"], p[section]["savgol_order"]
-        if window and order >= window:
+        if _numbers(window, order) and window and order >= window:
             return [Problem(f"{section}.savgol_order", f"must be less than {section}.savgol_window ({window})",
                             window - 1)]
         return []
@@ -166,7 +171,9 @@ def _savgol(section: str) -> Callable[[dict], list[Problem]]:
 
 def _bt_stride(p: dict) -> list[Problem]:
     b = p["baseline_bt"]
-    out = []
+    out: list[Problem] = []
+    if not _numbers(b["window"], b["seed_frames"], b["stride"]):
+        return out
     if b["seed_frames"] >= b["window"]:
         out.append(Problem("baseline_bt.seed_frames", f"must be less than baseline_bt.window ({b['window']})",
                            b["window"] - 1))
@@ -179,11 +186,12 @@ def _bt_stride(p: dict) -> list[Problem]:
 
 def _chunks_fit(p: dict) -> list[Problem]:
     n, out = p["vqvae"]["chunk_len"], []
-    W = p["chunk"]["window_frames"]
+    W, m = p["chunk"]["window_frames"], p["generate"]["boundary_frames"]
+    if not _numbers(n, W, m):
+        return out
     if W % n:
         out.append(Problem("chunk.window_frames", f"must be a multiple of vqvae.chunk_len ({n})",
                            max(n, round(W / n) * n)))
-    m = p["generate"]["boundary_frames"]
     if m and 2 * m >= n:
         # Neighbouring seams' blends must leave a frame between them (g2v.motion.smooth.blend_boundaries).
         out.append(Problem("generate.boundary_frames", f"must be less than half of vqvae.chunk_len ({n})",
@@ -195,6 +203,8 @@ def _whole_bins(p: dict) -> list[Problem]:
     """GENEA's histograms end on an edge: each maximum must be a whole number of bins."""
     e = p["evaluate"]
     width = e["hist_bin_width"]
+    if not _numbers(width, e["hist_max_velocity"], e["hist_max_acceleration"]):
+        return []
     for key in ("hist_max_velocity", "hist_max_acceleration"):
         bins = round(e[key] / width)
         if bins < 1 or abs(bins * width - e[key]) > 1e-9 * max(1.0, e[key]):

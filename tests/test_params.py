@@ -109,6 +109,22 @@ def test_keys_that_must_agree_are_checked_together(overrides, message):
     assert message in str(e.value)
 
 
+def test_a_key_that_may_be_auto_is_one_rule_and_the_cross_checks_let_auto_through(monkeypatch):
+    from g2v import params_schema
+    from g2v.paramrules import AutoOr, Int
+
+    for key in ("vqvae.chunk_len", "vqvae.codebook_size", "baseline_bt.stride"):
+        monkeypatch.setitem(params_schema.RULES, key, AutoOr(Int(min=1)))
+    p = P.load_params(None, ["vqvae.chunk_len=auto", "vqvae.codebook_size=auto", "baseline_bt.stride=auto"])
+    assert p["vqvae"]["chunk_len"] == "auto" and p["baseline_bt"]["stride"] == "auto"
+    assert P.load_params(None, ["vqvae.codebook_size=64"])["vqvae"]["codebook_size"] == 64
+    with pytest.raises(ParamError, match=r"vqvae.codebook_size: 'atuo' \(--set\): .*expected auto or an integer "
+                                         r">= 1; nearest valid: 'auto'"):
+        P.load_params(None, ["vqvae.codebook_size=atuo"])
+    with pytest.raises(ParamError, match=r"vqvae.codebook_size: 0 .*nearest valid: 1"):
+        P.load_params(None, ["vqvae.codebook_size=0"])
+
+
 def test_custom_joint_map_names_canonical_joints():
     P.load_params(None, ["preprocess.custom_joint_map.Head=head", "preprocess.custom_joint_map.Neck1=null"])
     with pytest.raises(ParamError, match=r"'Haed' is not a canonical joint.*nearest valid: 'Head'"):
