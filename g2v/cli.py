@@ -14,12 +14,13 @@ from pathlib import Path
 from g2v.errors import InputError, ParamError
 
 
-def _plan_args(p: argparse.ArgumentParser) -> None:
+def _plan_args(p: argparse.ArgumentParser, until: bool = True) -> None:
     p.add_argument("--params", metavar="FILE", help="params file (default: ./params.yaml, else the defaults)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one param (repeatable)")
     p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
-    p.add_argument("--until", metavar="STAGE", help="stop after STAGE (and what it needs)")
+    if until:
+        p.add_argument("--until", metavar="STAGE", help="stop after STAGE (and what it needs)")
 
 
 def _open(args):
@@ -29,7 +30,7 @@ def _open(args):
 
 def cmd_run(args) -> int:
     from g2v.engine.plan import stale_reasons
-    from g2v.engine.runner import execute, format_result
+    from g2v.engine.runner import format_result, run_stages
 
     if args.flow != "full-pipeline":
         raise ParamError(f"unknown flow '{args.flow}': the only flow is 'full-pipeline'")
@@ -41,17 +42,18 @@ def cmd_run(args) -> int:
     t0 = time.perf_counter()
     if not stale:
         # Nothing to compute: answer from the manifests without paying for Prefect's start-up.
-        for name in plan.order:
-            r = execute(plan, name)
-            plan.store.set_latest(name, r.key)
-            print(format_result(r))
+        run_stages(plan, report=lambda r: print(format_result(r)))
         print(f"all {len(plan.order)} stages cached ({time.perf_counter() - t0:.2f}s); Prefect not started")
         return 0
     from g2v.engine.prefect_env import configure
+    plan.store.ensure()  # Prefect's home goes inside: the store (and its marker) must exist first
     configure(plan.store.root / ".prefect")
     from flows.full_pipeline import full_pipeline
-    full_pipeline(params_file=args.params, overrides=args.overrides, store=str(plan.store.root),
-                  until=args.until, force=args.force)
+    # Claimed from now, not only once the flow starts: Prefect's start-up takes seconds, in which a gc could
+    # remove what this run is about to reuse.
+    with plan.store.claim(plan.artifacts):
+        full_pipeline(params_file=args.params, overrides=args.overrides, store=str(plan.store.root),
+                      until=args.until, force=args.force)
     print(f"done in {time.perf_counter() - t0:.2f}s")
     return 0
 
@@ -102,13 +104,19 @@ def cmd_show(args) -> int:
         raise ParamError(f"unknown stage '{args.stage}' (stages: {', '.join(plan.order)})")
     sp = plan.stages[args.stage]
     art = plan.store.path(args.stage, sp.key)
-    if not plan.store.is_complete(args.stage, sp.key):
+    verdict = plan.store.check(args.stage, sp.key)
+    if verdict.state == "missing":
         link = plan.store.latest(args.stage)
         if not link.exists():
             print(f"{args.stage}: no artifact yet; run `g2v run full-pipeline --until {args.stage}`")
             return 1
         art = link.resolve()
+        verdict = plan.store.check_dir(art)
         print(f"(the current params' artifact is missing; showing the last run's)")
+    if not verdict.ok:
+        # Reading a damaged Parquet file ends in a Thrift error that says nothing about why.
+        print(f"{args.stage} {art.name}: {verdict.reason}; `g2v run full-pipeline` sets it aside and recomputes it")
+        return 1
     m = read_manifest(art) or {}
     print(f"{args.stage}  {m.get('key', '')[:16]}  {art}")
     if m.get("metrics"):
@@ -129,36 +137,90 @@ def cmd_show(args) -> int:
 
 
 def cmd_gc(args) -> int:
+    from g2v.engine.gc import collect
     plan = _open(args)
-    current = {(name, sp.key[:16]) for name, sp in plan.stages.items()}
-    doomed = [(s, a) for s, a in plan.store.stored() if (s, a.name) not in current]
-    if not doomed:
+    found = collect(plan, remove=args.yes)
+    for stage, art, size in found.removed:
+        print(f"{'removed' if args.yes else 'would remove'} {stage}/{art.name}  {_size(size)}")
+    if found.kept_claimed:
+        print(f"kept {found.kept_claimed} artifacts that a running `g2v run` or experiment has claimed")
+    if found.damaged:
+        size = sum(p.stat().st_size for d in found.damaged for p in d.rglob("*") if p.is_file())
+        print(f"{len(found.damaged)} damaged artifacts set aside in {plan.store.damaged_dir} "
+              f"({_size(size)}): never removed by gc; delete them by hand once looked at")
+    if not found.removed:
         print("nothing to remove")
-        return 0
-    total = 0
-    for stage, art in doomed:
-        size = sum(p.stat().st_size for p in art.rglob("*") if p.is_file())
-        total += size
-        print(f"{'removing' if args.yes else 'would remove'} {stage}/{art.name}  {_size(size)}")
-        if args.yes:
-            plan.store.remove(art)
-    if not args.yes:
-        print(f"{len(doomed)} artifacts, {_size(total)}; run `g2v gc --yes` to delete them")
+    elif not args.yes:
+        total = sum(size for _, _, size in found.removed)
+        print(f"{len(found.removed)} artifacts, {_size(total)}; run `g2v gc --yes` to delete them")
     return 0
 
 
-def cmd_generate(args) -> int:
-    from g2v.engine.session import open_plan
-    from g2v.generation import Generator, resolve_models, timed_words, transcript_duration, utterance_to_bvh
-    from g2v.systems import load_corpus_context
+def cmd_verify(args) -> int:
+    from g2v.engine.session import default_store
+    from g2v.engine.store import Store
+    from g2v.engine.verify import verify_store
+    if args.stage is not None:
+        from g2v.pipeline import stage
+        stage(args.stage)  # an unknown name is an error that names the nearest
+    store = Store(args.store or default_store())
+    t0 = time.perf_counter()
+    checked = verify_store(store, args.stage)
+    bad = [c for c in checked if not c.verdict.ok]
+    for c in bad:
+        print(f"{c.stage}/{c.path.name}  {c.verdict.reason}")
+    unhashed = sum(c.verdict.unhashed for c in checked)
+    files = sum(c.verdict.files for c in checked)
+    size = sum(c.verdict.bytes for c in checked)
+    print(f"checked {len(checked)} artifacts ({files} files, {_size(size)}) in {time.perf_counter() - t0:.2f}s: "
+          + (f"{len(bad)} damaged" if bad else "all intact")
+          + (f"; {unhashed} files from an older g2v have no hash (size checked only)" if unhashed else ""))
+    if bad:
+        print("`g2v run full-pipeline` recomputes the damaged artifacts it needs and moves each to "
+              f"{store.damaged_dir}")
+    return 1 if bad else 0
 
+
+def _utterance(args, plan) -> tuple[list[str], list[float], list[float], float]:
+    """The words to say, their times and the utterance's duration, checked against the duration bound
+    before any model is loaded (a word timed at 10000000 s would otherwise be generated frame by frame)."""
+    limit = plan.params["runtime"]["max_generate_seconds"]
+    bound = (f"g2v generate accepts at most {limit:g} s (runtime.max_generate_seconds; raise it with "
+             f"--set runtime.max_generate_seconds=SECONDS)")
+    if args.text is not None:
+        from g2v.generation import timed_words
+        rate = plan.params["generate"]["speaking_rate"]
+        words, starts, ends, duration = timed_words(args.text, rate)
+        if duration > limit:
+            raise ParamError(f"--text: {len(words)} words at generate.speaking_rate {rate:g} words/s last "
+                             f"{duration:.1f} s; {bound}")
+    else:
+        from g2v.generation import transcript_duration
+        from g2v.text.transcripts import read_transcript, words_table
+        table = words_table("input", read_transcript(args.transcript, args.format))
+        words, starts, ends = table["norm"].tolist(), table["start"].tolist(), table["end"].tolist()
+        duration = transcript_duration(ends)
+        if duration > limit:
+            last = table.loc[table["end"].idxmax()]
+            raise InputError(args.transcript, f"the words run to {last['end']:g} s (the last to end is "
+                                              f"{last['word']!r}); {bound}")
+    if not words:
+        raise ParamError("the input has no words")
+    return words, starts, ends, duration
+
+
+def cmd_generate(args) -> int:
     if (args.text is None) == (args.transcript is None):
         raise ParamError("give exactly one of --text or --transcript")
+    plan = _open(args)
+    words, starts, ends, duration = _utterance(args, plan)
+
+    from g2v.generation import Generator, resolve_models, utterance_to_bvh
+    from g2v.systems import load_corpus_context
     import torch
     # One utterance is a chain of tiny GRU steps: a second thread only adds hand-offs (bench/generate.py
     # measured a median of 51 ms on one thread against 138 ms on two, on a loaded 2-core machine).
     torch.set_num_threads(1)
-    plan = _open(args)
     g = plan.params["generate"]
     try:
         dirs = resolve_models(plan.store, args.key)
@@ -168,15 +230,6 @@ def cmd_generate(args) -> int:
     corpus = load_corpus_context(dirs["ingest"], dirs["preprocess"])
     gen = Generator.load(dirs["preprocess"], dirs["dae"], dirs["vqvae"], dirs["chunk"], dirs["translator"],
                          corpus.fps, retrieval=g["decoder"] == "retrieval")
-    if args.text is not None:
-        words, starts, ends, duration = timed_words(args.text, g["speaking_rate"])
-    else:
-        from g2v.text.transcripts import read_transcript, words_table
-        table = words_table("input", read_transcript(args.transcript, args.format))
-        words, starts, ends = table["norm"].tolist(), table["start"].tolist(), table["end"].tolist()
-        duration = transcript_duration(ends)
-    if not words:
-        raise ParamError("the input has no words")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     info = utterance_to_bvh(gen, corpus, words, starts, ends, duration, out, g)
@@ -235,14 +288,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("gc", help="remove artifacts the current params no longer reach")
-    _plan_args(p)
+    # No --until: gc keeps what the full DAG of the current params needs, or it would empty the store.
+    _plan_args(p, until=False)
     p.add_argument("--yes", action="store_true", help="really delete")
     p.set_defaults(func=cmd_gc)
+
+    p = sub.add_parser("verify", help="re-read every artifact's files and compare them with their hashes")
+    p.add_argument("--stage", help="only this stage's artifacts")
+    p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
+    p.set_defaults(func=cmd_verify)
 
     p = sub.add_parser("generate", help="text (or a transcript) -> a BVH, with the last run's models")
     p.add_argument("--text", help="what the agent says")
     p.add_argument("--transcript", metavar="FILE", help="a timed transcript (Google JSON, TSV, TextGrid, Gentle)")
-    p.add_argument("--format", default="auto", help="transcript format (default: auto)")
+    p.add_argument("--format", default="auto", choices=("auto", "google", "tsv", "textgrid", "gentle"),
+                   help="transcript format (default: auto)")
     p.add_argument("--out", required=True, help="BVH file to write")
     p.add_argument("--key", help="a translator or generate artifact key (prefix); default: the last run's")
     _plan_args(p)
@@ -276,10 +336,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warnings() -> None:
+    """Stage warnings (g2v.engine.runner.StageContext.warn) as one plain line each on stderr."""
+    import logging
+    log = logging.getLogger("g2v")
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("g2v: %(message)s"))
+        handler.setLevel(logging.WARNING)
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
+        log.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _show_warnings()
     try:
         return args.func(args)
+    except BrokenPipeError:
+        # The reader went away (`g2v status | head`): not an error of ours. Point stdout at /dev/null so the
+        # interpreter's final flush does not raise again.
+        import os
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except (ParamError, InputError, KeyError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
         print(f"g2v: error: {msg}", file=sys.stderr)
