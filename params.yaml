@@ -31,6 +31,8 @@ preprocess:
   mirror: false              # add left/right mirrored copies of the training clips
   mirror_axis: x             # the skeleton's lateral axis
   normalisation: paper       # paper (mean 0, max |x| = 1) | released ((x - mean) / max(std, 0.01))
+  posture: clip              # what the models see: clip (each clip's mean pose removed) | moving | none (paper)
+  posture_seconds: 8.0       # posture: moving: running-median window
 
 dae:
   enabled: true              # false = the paper's "without DAE" ablation: later stages use the 135-D features
@@ -50,23 +52,26 @@ encode:
 
 vqvae:
   chunk_len: 20              # n: frames per gesture chunk
-  stride: 10                 # training stride between chunks
+  stride: auto               # training stride between chunks; auto: g2v/sizing.py (5 below 1 h of motion, else 10)
   hidden: 200
   latent_dim: 400
-  codebook_size: 512
+  codebook_size: auto        # auto: 512 * sqrt(N / 14640) to a power of two in [16, 512] (g2v/sizing.py)
   quantizer: soft            # soft (paper) | hard (w/o SoftVQ) | none (VAE + KMeans, w/o VQ)
   beta: 0.25                 # commitment weight
   kl_weight: 0.001           # quantizer none only
   reseed_dead_codes: true
+  soft_decode: code          # soft VQ in training: code (decode the chosen code, as generation does) | mixture (eq. 4)
+  soft_codebook_loss: expected  # soft VQ codes: expected (each code pulled to its members by p) | mixture (eq. 5)
+  anneal_to: 1.0             # soft VQ: final sharpness of the assignments (1 = none; e.g. 100 anneals to hard)
   lr: 0.001
-  epochs: 60
-  batch_size: 64
+  epochs: auto               # auto: 30,000 chunk presentations, in [10, 100] (10 at the paper's scale)
+  batch_size: auto           # auto: a power of two near training chunks / 32, in [16, 128]
   patience: 10
   seed: 0
 
 chunk:
   window_frames: 120         # translator sample: 6 chunks of 20 frames at 20 fps
-  window_stride: 20
+  window_stride: auto        # frames between translator windows; auto: 5 below 1 h of motion, else 20
   min_words: 4               # windows with fewer words are dropped
 
 translator:
@@ -78,11 +83,12 @@ translator:
   token_embed: 200
   dropout: 0.1
   first_token: predict       # predict (from a start symbol) | given (released code)
-  word_chunk_index: false    # also feed which chunk of the window each word falls in
+  timing: relative           # how word times reach the model: relative (onset vs the chunk decoded) | chunk | none
   teacher_forcing: 1.0
+  target_smoothing: 0.0      # share of each target spread over tokens whose motion is alike (0 = plain cross-entropy)
   monitor: val_token_acc     # which epoch to keep: val_token_acc | val_loss (teacher-forced) | last
   lr: 0.001
-  epochs: 80
+  epochs: auto               # auto: 40,000 window presentations, in [20, 200]
   batch_size: 32
   patience: 30               # on the val token accuracy, which can sit at the majority token's for 20+ epochs
   min_count: 1

@@ -121,6 +121,8 @@ def cmd_show(args) -> int:
     print(f"{args.stage}  {m.get('key', '')[:16]}  {art}")
     if m.get("metrics"):
         print("metrics: " + ", ".join(f"{k}={v}" for k, v in m["metrics"].items()))
+    for param, c in (m.get("chosen") or {}).items():
+        print(f"chosen: {param} = {c['value']}  ({c['rule']})")
     import pyarrow.parquet as pq
     for f in m.get("files", []):
         print(f"- {f['path']}  {_size(f['size'])}" + (f"  {f['rows']} rows" if "rows" in f else ""))

@@ -90,17 +90,25 @@ class Generator:
         return x
 
     def _retrieve(self, tokens: list[int], seed: int) -> np.ndarray:
-        """The released code's decoding: a random real training chunk of each token (standardised)."""
+        """The released code's decoding: a real training chunk of each token (standardised, posture-centred).
+
+        The first token's chunk is drawn at random (seeded); after that, of a token's training chunks the one
+        whose first frame lies nearest the last frame so far is taken, so that consecutive chunks join without
+        a jump wherever the token allows it (the released code draws every chunk at random).
+        """
         rng = np.random.default_rng(seed)
-        pieces = []
+        pieces: list[np.ndarray] = []
         for t in tokens:
             bank = self.retrieval.get(int(t))
             if bank is None:  # a token no training chunk has: decode it instead
                 with torch.no_grad():
                     z = self.vqvae.decode_tokens(torch.tensor([int(t)]))[0].numpy()
                 pieces.append(decode_frames(self.codec, z))
-            else:
+            elif not pieces:
                 pieces.append(bank[rng.integers(len(bank))])
+            else:
+                gap = ((bank[:, 0] - pieces[-1][-1]) ** 2).sum(axis=-1)  # (k,)
+                pieces.append(bank[int(np.argmin(gap))])
         return np.concatenate(pieces)
 
     def motion(self, words: list[str], starts: list[float], ends: list[float], n_frames: int, *,
@@ -118,7 +126,7 @@ class Generator:
 
 
 def _retrieval_bank(preprocess: Path, train_chunks: pd.DataFrame, n: int) -> dict[int, np.ndarray]:
-    meta, x = read_vectors(preprocess / "frames.parquet", "features")
+    meta, x = read_vectors(preprocess / "frames.parquet", "centred")
     start_of = {clip: int(i) for clip, i in meta.groupby("clip").indices.items() for i in [i[0]]}
     bank: dict[int, list[np.ndarray]] = {}
     for r in train_chunks.itertuples(index=False):

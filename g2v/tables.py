@@ -19,21 +19,27 @@ def vector_array(x: np.ndarray) -> pa.FixedSizeListArray:
     return pa.FixedSizeListArray.from_arrays(pa.array(x.reshape(-1)), x.shape[1])
 
 
-def write_vectors(path: Path, meta: pd.DataFrame, column: str, x: np.ndarray) -> None:
-    if len(meta) != len(x):
-        raise ValueError(f"{path.name}: {len(meta)} rows of metadata but {len(x)} vectors")
+def write_vectors(path: Path, meta: pd.DataFrame, column: str, x: np.ndarray,
+                  extra: dict[str, np.ndarray] | None = None) -> None:
+    """meta's columns, then `column` holding x (N, D), then any `extra` vector columns of N rows each."""
+    columns = {column: x, **(extra or {})}
+    for name, v in columns.items():
+        if len(meta) != len(v):
+            raise ValueError(f"{path.name}: {len(meta)} rows of metadata but {len(v)} vectors in {name}")
     table = pa.Table.from_pandas(meta.reset_index(drop=True), preserve_index=False)
-    table = table.append_column(column, vector_array(x))
+    for name, v in columns.items():
+        table = table.append_column(name, vector_array(v))
     pq.write_table(table, path, compression="zstd")
 
 
 def read_vectors(path: Path, column: str, filters=None) -> tuple[pd.DataFrame, np.ndarray]:
     table = pq.read_table(path, filters=filters)
+    others = [f.name for f in table.schema if f.name != column and pa.types.is_fixed_size_list(f.type)]
     col = table.column(column).combine_chunks()
     width = col.type.list_size
     x = col.values.to_numpy(zero_copy_only=False).reshape(-1, width) if len(col) else np.zeros((0, width),
                                                                                                np.float32)
-    meta = table.drop([column]).to_pandas()
+    meta = table.drop([column] + others).to_pandas()
     x = x.astype(np.float32, copy=False)
     # Arrow's buffers are read-only; torch wants to own a writable array.
     return meta, x if x.flags.writeable else x.copy()

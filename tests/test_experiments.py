@@ -138,7 +138,8 @@ def test_results_md_bolds_the_best_value_of_each_marked_column(lab):
     assert checked == 2 and not any("**" in c for c in header)
     # The same chunks for every seed: listed under the table, not a column.
     assert "vqvae/train_chunks" not in header
-    assert "vqvae/train_chunks 23" in (lab.root / "seeds" / "results.md").read_text()
+    # One 12-s training clip at the auto stride of 5 frames (g2v/sizing.py): (240 - 20) / 5 + 1 chunks.
+    assert "vqvae/train_chunks 45" in (lab.root / "seeds" / "results.md").read_text()
 
 
 # --- definitions and errors --------------------------------------------------------------------------------

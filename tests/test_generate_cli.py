@@ -67,6 +67,6 @@ def test_write_bvh_and_the_demo_corpus_follow_the_umask(tmp_path, umask_027):
     os.umask(0o027)
     corpus = tmp_path / "demo"
     corpus.mkdir()
-    generate_demo_corpus(corpus, n_clips=2, clip_seconds=3.0)
+    generate_demo_corpus(corpus, n_clips=2, clip_seconds=4.0)
     modes = {_mode(p) for p in corpus.rglob("*") if p.is_file()}
     assert modes == {0o640}

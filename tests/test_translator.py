@@ -18,7 +18,7 @@ from g2v.models.translator import (GenerationContext, Translator, TranslatorConf
 from g2v.text.vocab import PAD, UNK, Vocab
 from g2v.train.common import load_model, save_model
 from g2v.train.translator import (TranslatorWindow, encode_windows, train_translator,
-                                  translate_clip, translate_windows, word_chunk_ids)
+                                  translate_clip, translate_windows)
 from conftest import SHARED_DATA
 
 FILLER = [f"w{i}" for i in range(20)]
@@ -95,9 +95,17 @@ def test_vocab_json_round_trip_and_bad_input():
 
 # --- helpers --------------------------------------------------------------------------------
 
-def test_word_chunk_ids_known_answers():
-    assert word_chunk_ids([-0.5, 0.0, 0.99, 1.0, 5.5, 7.0], 1.0, 6) == [0, 0, 0, 1, 5, 5]
-    assert word_chunk_ids([0.49, 0.5, 1.2], 0.5, 2) == [0, 1, 1]
+def test_word_times_are_in_chunks_from_the_window_start(corpus):
+    _, _, vocab, _ = corpus
+    cfg = tiny_config(vocab, chunk_seconds=0.5)
+    b = encode_windows([TranslatorWindow(["alpha", "beta"], [-0.25, 1.2], [0] * T, [0.25, 1.5]),
+                        TranslatorWindow(["beta"], [0.1], [0] * T)], vocab, cfg)
+    assert b.times.shape == (2, 2, 2)
+    assert torch.allclose(b.times[0], torch.tensor([[-0.5, 0.5], [2.4, 3.0]]))
+    # Without end times a word is an instant at its onset.
+    assert torch.allclose(b.times[1, 0], torch.tensor([0.2, 0.2]))
+    with pytest.raises(ValueError, match="1 words but 2 end times"):
+        encode_windows([TranslatorWindow(["alpha"], [0.1], [0] * T, [0.2, 0.3])], vocab, cfg)
 
 
 def test_config_and_window_validation(corpus):
@@ -136,9 +144,9 @@ def test_shapes_and_step_convention(corpus, mode):
     model = Translator(cfg).eval()
     model.load_word_vectors(vectors)
     b = batch(train[:5], vocab, cfg)
-    logits = model(b.words, b.lengths, b.tokens)
+    logits = model(b.words, b.lengths, b.tokens, times=b.times)
     assert logits.shape == (5, T, K)
-    out = model.generate(b.words, b.lengths, T, first_token=b.tokens[:, 0])
+    out = model.generate(b.words, b.lengths, T, times=b.times, first_token=b.tokens[:, 0])
     assert out.shape == (5, T) and out.dtype == torch.int64
     if mode == "given":
         # Position 0 is the given token, not a prediction; the loss skips it.
@@ -158,44 +166,44 @@ def test_free_running_forward_matches_greedy_generation(corpus, mode):
     torch.manual_seed(1)
     model = Translator(cfg).eval()
     b = batch(train[:8], vocab, cfg)
-    logits = model(b.words, b.lengths, b.tokens, teacher_forcing_ratio=0.0)
+    logits = model(b.words, b.lengths, b.tokens, teacher_forcing_ratio=0.0, times=b.times)
     first = b.tokens[:, 0] if mode == "given" else None  # in "predict" mode it would force token 0
-    out = model.generate(b.words, b.lengths, T, first_token=first)
+    out = model.generate(b.words, b.lengths, T, times=b.times, first_token=first)
     s = model.first_scored_step
     assert torch.equal(logits[:, s:].argmax(-1), out[:, s:])
 
 
 def test_padding_and_garbage_past_length_do_not_change_outputs(corpus):
     train, _, vocab, vectors = corpus
-    cfg = tiny_config(vocab, word_chunk_index=True)
+    cfg = tiny_config(vocab, timing="chunk")
     torch.manual_seed(2)
     model = Translator(cfg).eval()
     model.load_word_vectors(vectors)
     b = batch(train[:4], vocab, cfg)
-    ref = model(b.words, b.lengths, b.tokens, word_chunks=b.chunks)
+    ref = model(b.words, b.lengths, b.tokens, times=b.times)
     extra = 7
     words = torch.cat([b.words, torch.randint(2, len(vocab), (4, extra))], dim=1)
-    chunks = torch.cat([b.chunks, torch.randint(0, T, (4, extra))], dim=1)
+    times = torch.cat([b.times, T * torch.rand(4, extra, 2)], dim=1)
     # Fill the already padded tails with real word ids too: only `lengths` may decide.
     mask = torch.arange(words.shape[1])[None] >= b.lengths[:, None]
     words = torch.where(mask, torch.randint(2, len(vocab), words.shape), words)
-    got = model(words, b.lengths, b.tokens, word_chunks=chunks)
+    got = model(words, b.lengths, b.tokens, times=times)
     assert torch.allclose(got, ref, atol=1e-6)
     # Each window alone (no padding at all) gives the same logits as in the batch.
     for i in range(4):
         n = int(b.lengths[i])
         alone = model(b.words[i:i + 1, :n], b.lengths[i:i + 1], b.tokens[i:i + 1],
-                      word_chunks=b.chunks[i:i + 1, :n])
+                      times=b.times[i:i + 1, :n])
         assert torch.allclose(alone, ref[i:i + 1], atol=1e-5)
 
 
-def test_empty_window_and_chunk_ids_required(corpus):
+def test_empty_window_and_word_times_required(corpus):
     _, _, vocab, _ = corpus
-    cfg = tiny_config(vocab, first_token="predict", word_chunk_index=True)
+    cfg = tiny_config(vocab, first_token="predict", timing="chunk")
     model = Translator(cfg).eval()
     b = encode_windows([TranslatorWindow([], [], [0] * T)], vocab, cfg)
-    assert model.generate(b.words, b.lengths, T, word_chunks=b.chunks).shape == (1, T)
-    with pytest.raises(ValueError, match="word_chunks"):
+    assert model.generate(b.words, b.lengths, T, times=b.times).shape == (1, T)
+    with pytest.raises(ValueError, match="word times"):
         model.generate(b.words, b.lengths, T)
 
 
@@ -206,25 +214,25 @@ def test_generation_greedy_deterministic_sampling_seeded_and_context(corpus):
     model = Translator(cfg).train()  # generate must switch dropout off by itself
     b = batch(train[:16], vocab, cfg)
     first = b.tokens[:, 0]
-    g1 = model.generate(b.words, b.lengths, T, first_token=first)
-    g2 = model.generate(b.words, b.lengths, T, first_token=first)
+    g1 = model.generate(b.words, b.lengths, T, times=b.times, first_token=first)
+    g2 = model.generate(b.words, b.lengths, T, times=b.times, first_token=first)
     assert torch.equal(g1, g2) and model.training
-    top1 = model.generate(b.words, b.lengths, T, first_token=first, strategy="sample", top_k=1,
+    top1 = model.generate(b.words, b.lengths, T, times=b.times, first_token=first, strategy="sample", top_k=1,
                           generator=torch.Generator().manual_seed(9))
     assert torch.equal(top1, g1)
-    s1 = model.generate(b.words, b.lengths, T, first_token=first, strategy="sample",
+    s1 = model.generate(b.words, b.lengths, T, times=b.times, first_token=first, strategy="sample",
                         temperature=5.0, generator=torch.Generator().manual_seed(4))
-    s2 = model.generate(b.words, b.lengths, T, first_token=first, strategy="sample",
+    s2 = model.generate(b.words, b.lengths, T, times=b.times, first_token=first, strategy="sample",
                         temperature=5.0, generator=torch.Generator().manual_seed(4))
     assert torch.equal(s1, s2) and not torch.equal(s1, g1)
-    out, ctx = model.generate(b.words, b.lengths, T, first_token=first, return_context=True)
+    out, ctx = model.generate(b.words, b.lengths, T, times=b.times, first_token=first, return_context=True)
     assert torch.equal(ctx.last_token, out[:, -1])
-    nxt = model.generate(b.words, b.lengths, T, context=ctx)
+    nxt = model.generate(b.words, b.lengths, T, times=b.times, context=ctx)
     assert torch.equal(nxt[:, 0], out[:, -1])
     with pytest.raises(ValueError, match="first_token"):
-        model.generate(b.words, b.lengths, T)
+        model.generate(b.words, b.lengths, T, times=b.times)
     pm = Translator(tiny_config(vocab, first_token="predict")).eval()
-    forced = pm.generate(b.words, b.lengths, T, context=GenerationContext(torch.full((16,), 5)))
+    forced = pm.generate(b.words, b.lengths, T, times=b.times, context=GenerationContext(torch.full((16,), 5)))
     assert (forced[:, 0] == 5).all()
 
 
@@ -280,7 +288,7 @@ def test_frozen_embeddings_stay_put_and_save_load_round_trip(corpus, tmp_path):
 def test_translate_clip_covers_the_clip_with_overlapping_windows(corpus):
     _, _, vocab, _ = corpus
     torch.manual_seed(4)
-    model = Translator(tiny_config(vocab, word_chunk_index=True)).eval()
+    model = Translator(tiny_config(vocab, timing="chunk")).eval()
     words = ["alpha", "w1", "beta", "w2", "alpha"]
     starts = [0.2, 1.5, 4.1, 7.3, 12.0]
     ends = [s + 0.3 for s in starts]
@@ -289,9 +297,9 @@ def test_translate_clip_covers_the_clip_with_overlapping_windows(corpus):
         assert len(tokens) == n and tokens[0] == 2
     # The second window (chunks 5..10) starts with the first window's last token.
     full = translate_clip(model, vocab, words, starts, ends, 11, first_token=2)
-    first = translate_windows(model, [TranslatorWindow(words[:3], starts[:3], [2] * T)], vocab)[0]
+    first = translate_windows(model, [TranslatorWindow(words[:3], starts[:3], [2] * T, ends[:3])], vocab)[0]
     assert full[:T] == first
-    second = TranslatorWindow(["w2"], [7.3 - 5.0], [first[-1]] * T)
+    second = TranslatorWindow(["w2"], [7.3 - 5.0], [first[-1]] * T, [7.6 - 5.0])
     assert full[T - 1:] == translate_windows(model, [second], vocab)[0]
 
 
@@ -311,7 +319,7 @@ def test_real_transcript_and_glove_vectors_plumbing():
     vectors, found = load_vectors(f"fasttext:{glove_path}", list(vocab.words))
     assert found[2:].mean() > 0.9  # the normalised words of a talk are nearly all in GloVe
     cfg = TranslatorConfig(vocab_size=len(vocab), embed_dim=vectors.shape[1], hidden=16,
-                           n_tokens=K, token_embed=8, word_chunk_index=True)
+                           n_tokens=K, token_embed=8, timing="chunk")
     torch.manual_seed(0)
     model = Translator(cfg).eval()
     model.load_word_vectors(vectors)

@@ -251,7 +251,8 @@ def test_training_reconstructs_and_clusters(trained, data):
     assert tokens.dtype == np.int64 and tokens.shape == (len(val),)
     assert purity(tokens, val_labels) > 0.95
     assert metrics["codebook_size"] == 16
-    assert list(curve.columns[:5]) == ["epoch", "train_recon", "val_recon", "train_ppl", "val_ppl"]
+    assert list(curve.columns[:6]) == ["epoch", "train_recon", "val_recon", "val_token_recon", "train_ppl",
+                                       "val_ppl"]
     assert len(curve) == metrics["epochs_run"] == 10
     if quantizer == "none":
         assert bool(model.centroids_fitted) and curve["train_ppl"].isna().all()

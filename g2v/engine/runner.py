@@ -20,7 +20,7 @@ from g2v import pipeline
 from g2v.errors import StageError
 from g2v.engine.plan import Plan
 from g2v.engine.contents import describe_files
-from g2v.engine.store import now_iso
+from g2v.engine.store import now_iso, read_manifest
 
 log = logging.getLogger("g2v")
 
@@ -37,12 +37,17 @@ class StageContext:
     tables: list[tuple[str, list[dict]]] = field(default_factory=list)
     markdown: list[tuple[str, str]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    chosen: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def input(self, name: str) -> Path:
         try:
             return self.inputs[name]
         except KeyError:
             raise KeyError(f"stage {self.stage} did not declare input '{name}'") from None
+
+    def input_manifest(self, name: str) -> dict:
+        """An input artifact's manifest (its metrics and the sizes it chose), read through the store."""
+        return read_manifest(self.input(name)) or {}
 
     @property
     def device(self) -> str:
@@ -66,6 +71,12 @@ class StageContext:
         """A problem with the data that does not stop the stage: shown once, and kept in the manifest."""
         self.warnings.append(message)
         log.warning("[%s] warning: %s", self.stage, message)
+
+    def choose(self, param: str, value: Any, rule: str) -> Any:
+        """Record the value an `auto` param resolved to and the rule that chose it (manifest "chosen",
+        `g2v show`, the report); returns the value."""
+        self.chosen[param] = {"value": value, "rule": rule}
+        return value
 
 
 @dataclass
@@ -130,6 +141,7 @@ def execute(plan: Plan, name: str, force: bool = False,
             "duration_s": round(duration, 3),
             "metrics": metrics,
             "warnings": ctx.warnings,
+            "chosen": ctx.chosen,
             "tables": {n: rows for n, rows in ctx.tables},
             "files": describe_files(tmp),
         }

@@ -79,6 +79,9 @@ class VQVAEConfig:
     kl_weight: float = 1e-3          # VAE ("none") only; KL summed over latent dims, mean over batch
     reseed_dead_codes: bool = True
     reseed_noise: float = 0.01
+    soft_decode: str = "code"        # soft VQ: what the decoder sees in training: code (argmax) | mixture (eq. 4)
+    soft_codebook_loss: str = "expected"  # expected: sum_k p_k |mu_k - sg z_e|^2 | mixture: MSE(sum_k p_k mu_k, sg z_e)
+    anneal_to: float = 1.0           # soft VQ: final logit sharpness (1 = no annealing)
 
     def __post_init__(self) -> None:
         if self.quantizer not in QUANTIZERS:
@@ -167,12 +170,14 @@ class SoftQuantizer(nn.Module):
         self.logvar = nn.Parameter(torch.full((K,), float(c.init_logvar)))
         self.temperature = float(d) if c.soft_scale == "per_dim" else 1.0
         self.dim = d
+        # Multiplies the logits; the training loop raises it to anneal soft assignments towards hard.
+        self.register_buffer("sharpness", torch.tensor(1.0))
 
     def log_probs(self, z: torch.Tensor) -> torch.Tensor:
         # (B, d) -> (B, K) log p_k(z): Gaussian log-densities (up to a shared constant) / temperature
         d2 = squared_distances(z, self.codebook)                    # (B, K)
         log_density = -0.5 * d2 * torch.exp(-self.logvar) - 0.5 * self.dim * self.logvar
-        logits = log_density / self.temperature
+        logits = log_density * (self.sharpness / self.temperature)
         return logits - torch.logsumexp(logits, dim=-1, keepdim=True)
 
     def forward(self, z_e: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -307,9 +312,20 @@ class VQVAE(nn.Module):
         if self.quantizer is None:
             return self._forward_vae(x)
         z_e = self.encode(x)                                        # (B, latent)
-        z_q, tokens, _ = self.quantizer(z_e)                        # (B, latent), (B,)
-        codebook_term, commit_term = vq_losses(z_e, z_q, self.config.beta)
-        recon = self.decode(z_e + (z_q - z_e).detach())             # (B, n, D)
+        z_q, tokens, probs = self.quantizer(z_e)                    # (B, latent), (B,)
+        c = self.config
+        if probs is not None and c.soft_decode == "code":
+            hard = self.quantizer.codebook[tokens]
+            if c.soft_codebook_loss == "expected":
+                d2 = squared_distances(z_e.detach(), self.quantizer.codebook) / c.latent_dim  # (B, K)
+                codebook_term = (probs * d2).sum(-1).mean()
+            else:
+                codebook_term = F.mse_loss(z_q, z_e.detach())
+            commit_term = c.beta * F.mse_loss(z_e, hard.detach())
+            recon = self.decode(z_e + (hard - z_e).detach())
+        else:
+            codebook_term, commit_term = vq_losses(z_e, z_q, self.config.beta)
+            recon = self.decode(z_e + (z_q - z_e).detach())             # (B, n, D)
         recon_loss = F.mse_loss(recon, x)
         losses = {"recon": recon_loss, "codebook": codebook_term, "commit": commit_term,
                   "total": recon_loss + codebook_term + commit_term}

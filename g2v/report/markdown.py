@@ -94,15 +94,43 @@ def _planted_table(planted: Mapping[str, dict]) -> list[str]:
     return lines
 
 
+def _confusion_lines(planted: Mapping[str, dict]) -> list[str]:
+    """Per system, what the detector saw at each planted gesture's trigger words (counts)."""
+    lines = ["What the detector found at the trigger words of each planted gesture (counts; \"none\": no "
+             "planted gesture there):", ""]
+    for s, d in planted.items():
+        if not d or not d.get("confusion"):
+            continue
+        parts = []
+        for g, row in d["confusion"].items():
+            cells = ", ".join(f"{k} {v}" for k, v in sorted(row.items(), key=lambda kv: (-kv[1], kv[0])))
+            parts.append(f"{g}: {cells}")
+        lines.append(f"- {system_label(s)}: " + "; ".join(parts))
+    return lines + [""]
+
+
+def _chosen_lines(chosen: Mapping[str, Mapping[str, dict]]) -> list[str]:
+    rows = [(stage, param, c) for stage, params in chosen.items() for param, c in params.items()]
+    if not rows:
+        return []
+    lines = ["## Sizes chosen from the data", "",
+             "Params left at `auto` and what the rules of g2v/sizing.py picked for this corpus:", "",
+             "| param | value | rule |", "|:---|---:|:---|"]
+    lines += [f"| `{param}` | {c['value']} | {c['rule']} |" for _, param, c in rows]
+    return lines + [""]
+
+
 def report_markdown(metrics: pd.DataFrame, info: ReportInfo, *, figures: Mapping[str, str],
-                    video: str | None = None, planted: Mapping[str, dict] | None = None) -> str:
+                    video: str | None = None, planted: Mapping[str, dict] | None = None,
+                    chosen: Mapping[str, Mapping[str, dict]] | None = None) -> str:
     """The report; `figures` maps velocity / acceleration / codebook / curves to file names beside report.md."""
     md = ["# Gesture2Vec evaluation", "",
           f"Test clips: {', '.join(info.clips)} ({info.seconds:.1f} s of motion per system at {info.fps:g} fps).",
           "", "## Table I", "", table1_markdown(metrics), "", *_notes(metrics, info), ""]
     if planted:
         md += ["## Planted gestures", "", "Share of each planted gesture's trigger events performed, per system:",
-               "", *_planted_table(planted), ""]
+               "", *_planted_table(planted), "", *_confusion_lines(planted)]
+    md += _chosen_lines(chosen or {})
     if "velocity" in figures or "acceleration" in figures:
         md += ["## Kinematics", ""]
         for key, caption in (("velocity", "Joint speed"), ("acceleration", "Joint acceleration")):

@@ -1,22 +1,29 @@
 """chunk: the (text, token) dataset of the paper's section III.C.
 
-Reads:  ingest (words.parquet), encode (latents.parquet), vqvae (model.pt); params `chunk`, `vqvae.chunk_len`,
-        `preprocess.fps`.
+Reads:  ingest (words.parquet), encode (latents.parquet), vqvae (model.pt: its chunk length and codebook); params
+        `chunk`, `preprocess.fps`.
 Writes: chunks.parquet   clip, split, mirrored, chunk, start_frame, end_frame, start_s, end_s,
                          words (list<str>: normalised words overlapping [start_s, end_s)), token
         windows.parquet  clip, split, mirrored, window, start_frame, start_s, end_s, words (list<str>),
                          word_starts, word_ends (list<double>, seconds from the clip start), tokens (list<int>:
                          one per n-frame chunk of the window)
+        tokens.json      codebook_size, chunk_len, fps, chunk_seconds, window_chunks: what the tokens are
+        token_distances.npy  (K, K) mean squared difference between two tokens' decoded chunks
 Chunks are the non-overlapping n-frame pieces of each clip; windows (translator samples) are
 `chunk.window_frames` long, every `chunk.window_stride` frames, and keep only those with at least
 `chunk.min_words` words.
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
+import torch
 
+from g2v import sizing
 from g2v.models.vqvae import VQVAE, VQVAEConfig
+from g2v.stages.vqvae import training_chunk_count
 from g2v.tables import clip_rows, read_vectors
 from g2v.text.timing import ClipWords, source_clip
 from g2v.train.common import load_model
@@ -25,14 +32,16 @@ from g2v.train.vqvae import tokenize
 
 def run(ctx) -> dict:
     c = ctx.params["chunk"]
-    n = ctx.params["vqvae"]["chunk_len"]
     fps = float(ctx.params["preprocess"]["fps"])
-    W, stride = c["window_frames"], c["window_stride"]
+    model = load_model(ctx.input("vqvae") / "model.pt", VQVAE, VQVAEConfig)
+    n = model.config.chunk_len
+    W = c["window_frames"]
     if W % n:
         raise ValueError(f"chunk.window_frames ({W}) must be a multiple of vqvae.chunk_len ({n})")
     meta, z = read_vectors(ctx.input("encode") / "latents.parquet", "latent")
+    stride = sizing.resolve(ctx, "chunk", "window_stride", c["window_stride"],
+                            sizing.chunk_stride(training_chunk_count(meta, n), n, "chunk"))
     words = pd.read_parquet(ctx.input("ingest") / "words.parquet")
-    model = load_model(ctx.input("vqvae") / "model.pt", VQVAE, VQVAEConfig)
     by_clip = {clip: ClipWords.from_table(rows) for clip, rows in words.groupby("clip")}
 
     chunk_rows, chunk_x, win_rows, win_x = [], [], [], []
@@ -67,6 +76,14 @@ def run(ctx) -> dict:
                                         "words", "word_starts", "word_ends", "tokens"])
     chunks.to_parquet(ctx.out / "chunks.parquet", index=False)
     windows.to_parquet(ctx.out / "windows.parquet", index=False)
+    # How alike the tokens' motions are: the mean squared difference between two tokens' decoded chunks.
+    with torch.no_grad():
+        decoded = model.decode_tokens(torch.arange(model.config.codebook_size)).flatten(1)  # (K, n * D)
+        np.save(ctx.out / "token_distances.npy", (torch.cdist(decoded, decoded) ** 2 / decoded.shape[1]).numpy())
+    # What the tokens are, read by the translator from here rather than from params (auto sizes included).
+    (ctx.out / "tokens.json").write_text(json.dumps({
+        "codebook_size": int(model.config.codebook_size), "chunk_len": n, "fps": fps,
+        "chunk_seconds": n / fps, "window_chunks": W // n}, indent=1))
     counts = windows["split"].value_counts().to_dict() if len(windows) else {}
     used = chunks["token"].nunique() if len(chunks) else 0
     return {"chunks": int(len(chunks)), "windows": int(len(windows)), "train_windows": counts.get("train", 0),

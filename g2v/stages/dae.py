@@ -21,7 +21,7 @@ def run(ctx) -> dict:
     if not p["enabled"]:
         (ctx.out / "disabled.json").write_text(json.dumps({"enabled": False}))
         return {"enabled": False}
-    meta, x = read_vectors(ctx.input("preprocess") / "frames.parquet", "features")
+    meta, x = read_vectors(ctx.input("preprocess") / "frames.parquet", "centred")
     train, val = x[(meta["split"] == "train").to_numpy()], x[(meta["split"] == "val").to_numpy()]
     if len(val) == 0:
         raise ValueError("dae: the validation split is empty; set data.val to at least one clip")

@@ -11,7 +11,7 @@ from g2v.tables import read_vectors, write_vectors
 
 
 def run(ctx) -> dict:
-    meta, x = read_vectors(ctx.input("preprocess") / "frames.parquet", "features")
+    meta, x = read_vectors(ctx.input("preprocess") / "frames.parquet", "centred")
     codec = load_frame_codec(ctx.input("dae"))
     z = encode_frames(codec, x, batch_size=ctx.params["encode"]["batch_size"])
     write_vectors(ctx.out / "latents.parquet", meta[["clip", "split", "mirrored", "frame"]], "latent", z)

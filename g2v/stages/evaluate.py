@@ -39,6 +39,7 @@ from g2v.metrics.kinematic import (acceleration_histogram, average_acceleration,
                                    histogram_edges, over_sequences, velocity_histogram)
 from g2v.metrics.tokens import diversity, mean_bleu4, perplexity, token_histogram
 from g2v.motion.canonical import canonical_positions, features_from_rotations
+from g2v.motion.posture import centre_clip
 from g2v.models.dae import DAE
 from g2v.models.latents import encode_frames, load_frame_codec
 from g2v.models.vqvae import VQVAE, VQVAEConfig
@@ -56,6 +57,7 @@ from g2v.train.vqvae import tokenize
 SYSTEM_STAGES = {"proposed": "generate", "baseline_bt": "baseline_bt", "baseline_mean": "baseline_mean",
                  "baseline_random": "baseline_random"}
 CURVE_STAGES = ("dae", "vqvae", "translator", "fgd_extractor", "baseline_bt")
+CHOSEN_STAGES = ("vqvae", "chunk", "translator")  # stages whose `auto` params the report lists
 VIDEO_SYSTEMS = (GROUND_TRUTH, "proposed", "baseline_bt")
 KINDS = ("velocity", "acceleration")
 
@@ -72,6 +74,7 @@ class TokenModels:
     codec: DAE | None    # None when the DAE is disabled (the features are the latents)
     vqvae: VQVAE
     chunk_len: int
+    posture: dict        # preprocess's posture.json: every system's clips are centred as the training clips were
 
     @property
     def codebook_size(self) -> int:
@@ -111,6 +114,7 @@ def tokens_of(corpus: CorpusContext, models: TokenModels, motions: Mapping[str, 
     out = {}
     for clip, R in motions.items():
         x = corpus.standardiser.apply(features_from_rotations(np.asarray(R, dtype=np.float64)))
+        x = centre_clip(x, models.posture["method"], int(models.posture["window_frames"]))
         z = encode_frames(models.codec, x)                                # (F, D)
         m = len(z) // n
         out[clip] = tokenize(models.vqvae, z[:m * n].reshape(m, n, z.shape[1]))  # (m,)
@@ -258,7 +262,8 @@ def run(ctx) -> dict:
     relation = json.loads(relation_path.read_text()) if relation_path.is_file() else None
 
     models = TokenModels(load_frame_codec(ctx.input("dae")),
-                         load_model(ctx.input("vqvae") / "model.pt", VQVAE, VQVAEConfig), n)
+                         load_model(ctx.input("vqvae") / "model.pt", VQVAE, VQVAEConfig), n,
+                         json.loads((ctx.input("preprocess") / "posture.json").read_text()))
     if models.vqvae.config.chunk_len != n:
         raise ValueError(f"evaluate: the VQ-VAE was trained on {models.vqvae.config.chunk_len}-frame chunks, "
                          f"vqvae.chunk_len is {n}")
@@ -315,14 +320,17 @@ def run(ctx) -> dict:
                       max_values=max_values, fgd_window=extractor.config.window, fgd_stride=stride,
                       fgd_windows=int(len(features[GROUND_TRUTH])), dae=models.codec is not None,
                       curve_stages=list(curves), truth_token_agreement=agreement)
+    chosen = {stage: ctx.input_manifest(stage).get("chosen") or {} for stage in CHOSEN_STAGES}
     markdown = report_markdown(metrics, info, figures={k: v.name for k, v in figures.items()},
                                video=None if video is None else video.name,
-                               planted=planted if relation is not None else None)
+                               planted=planted if relation is not None else None,
+                               chosen={s: c for s, c in chosen.items() if c})
     (ctx.out / "report.md").write_text(markdown, encoding="utf-8")
     (ctx.out / "metrics.json").write_text(json.dumps({
         "metrics": {s: {m: {"value": _json_number(v), "std": _json_number(sd)} for m, (v, sd) in ms.items()}
                     for s, ms in per_system.items()},
         "planted": planted if relation is not None else {},
+        "chosen": chosen,
         "info": info.as_dict(),
     }, indent=1), encoding="utf-8")
     ctx.table("table1", table1_records(metrics))

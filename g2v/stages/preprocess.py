@@ -1,7 +1,10 @@
 """preprocess: raw motion -> the model's frames: 15 joints as 3x3 matrices at the target fps, standardised.
 
 Reads:  ingest (clips.parquet, motion/<clip>.parquet, skeletons.json); params `preprocess`.
-Writes: frames.parquet     clip, split, mirrored, frame, time, features (135 x float32, standardised)
+Writes: frames.parquet     clip, split, mirrored, frame, time, features (135 x float32, standardised), centred
+                           (the same with each clip's posture moved to the training mean, preprocess.posture:
+                           what the models learn; g2v/motion/posture.py)
+        posture.json       the posture method and its window in frames
         positions.parquet  clip, split, mirrored, frame, positions (3 x J float32: canonical joints the skeleton
                            has, in the file's units, root at the origin) for the kinematic metrics
         clips.parquet      clip, split, mirrored, skeleton, frames, duration (at the target fps)
@@ -19,6 +22,7 @@ import pandas as pd
 
 from g2v.motion.canonical import canonical_positions, features_from_rotations
 from g2v.motion.mirror import mirror_rotations
+from g2v.motion.posture import centre_clip
 from g2v.motion.resample import resample_rotations
 from g2v.motion.skeleton import CANONICAL_JOINTS, guess_joint_map, resolve_joint_map
 from g2v.motion.standardise import Standardiser
@@ -77,7 +81,13 @@ def run(ctx) -> dict:
     x = np.concatenate([f for _, f in feats]).astype(np.float64)
     train = (meta["split"] == "train").to_numpy()
     std = Standardiser.fit(x[train], p["normalisation"])
-    write_vectors(ctx.out / "frames.parquet", meta, "features", std.apply(x))
+    features = std.apply(x)
+    window = max(1, int(round(float(p["posture_seconds"]) * fps)))
+    centred = np.empty_like(features)
+    for _, idx in meta.groupby("clip", sort=False).indices.items():
+        centred[idx] = centre_clip(features[idx], p["posture"], window)
+    write_vectors(ctx.out / "frames.parquet", meta, "features", features, extra={"centred": centred})
+    (ctx.out / "posture.json").write_text(json.dumps({"method": p["posture"], "window_frames": window}))
     widths = {P.shape[1] for P in pos}
     if len(widths) != 1:
         raise ValueError("clips have different sets of canonical joints; use one skeleton per corpus")

@@ -1,7 +1,7 @@
 """translator: the seq2seq model from the words of a window to its gesture tokens (paper, section III.D).
 
-Reads:  chunk (windows.parquet); params `translator`, `vqvae.codebook_size`, `vqvae.chunk_len`,
-        `preprocess.fps` (+ the word-vector file for `fasttext:PATH`, by content).
+Reads:  chunk (windows.parquet, tokens.json: codebook size and chunk length); params `translator` (+ the
+        word-vector file for `fasttext:PATH`, by content).
 Writes: model.pt       {"config", "state_dict"} of g2v.models.translator.Translator
         vocab.json     the word vocabulary (built on the training windows)
         curve.parquet  epoch, train_loss, val_loss, val_token_acc, val_bleu4
@@ -20,40 +20,46 @@ import json
 import numpy as np
 import pandas as pd
 
+from g2v import sizing
 from g2v.models.translator import TranslatorConfig
 from g2v.text.vectors import load_vectors
 from g2v.text.vocab import Vocab
 from g2v.train.common import save_model
-from g2v.train.translator import TranslatorWindow, train_translator
+from g2v.train.translator import TranslatorWindow, token_targets, train_translator
 
 
 def windows_of(table: pd.DataFrame, split: str) -> list[TranslatorWindow]:
     rows = table[table["split"] == split]
-    return [TranslatorWindow(list(r.words), [float(s) - float(r.start_s) for s in r.word_starts], list(r.tokens))
+    return [TranslatorWindow(list(r.words), [float(s) - float(r.start_s) for s in r.word_starts], list(r.tokens),
+                             [float(e) - float(r.start_s) for e in r.word_ends])
             for r in rows.itertuples(index=False)]
 
 
 def run(ctx) -> dict:
     p = ctx.params["translator"]
     table = pd.read_parquet(ctx.input("chunk") / "windows.parquet")
-    n_frames, fps = ctx.params["vqvae"]["chunk_len"], float(ctx.params["preprocess"]["fps"])
+    facts = json.loads((ctx.input("chunk") / "tokens.json").read_text())
     train, val = windows_of(table, "train"), windows_of(table, "val")
     if not train or not val:
         raise ValueError(f"translator: {len(train)} training and {len(val)} validation windows; both splits "
                          "need windows with at least chunk.min_words words")
-    n_tokens = ctx.params["vqvae"]["codebook_size"]
+    n_tokens = int(facts["codebook_size"])
     vocab = Vocab.build((w.words for w in train), min_count=p["min_count"])
     vectors, found = load_vectors(p["embedding"], list(vocab.words), seed=p["seed"])
     config = TranslatorConfig(
         vocab_size=len(vocab), embed_dim=int(vectors.shape[1]), hidden=p["hidden"],
         encoder_layers=p["encoder_layers"], n_tokens=n_tokens, token_embed=p["token_embed"],
         decoder_layers=p["decoder_layers"], dropout=p["dropout"], first_token=p["first_token"],
-        freeze_embeddings=not p["finetune_embeddings"], word_chunk_index=p["word_chunk_index"],
-        n_chunks=len(train[0].tokens), chunk_seconds=n_frames / fps)
+        freeze_embeddings=not p["finetune_embeddings"], timing=p["timing"],
+        n_chunks=len(train[0].tokens), chunk_seconds=float(facts["chunk_seconds"]))
+    epochs = sizing.resolve(ctx, "translator", "epochs", p["epochs"],
+                            sizing.epochs(len(train), sizing.TRANSLATOR_PASSES, 20, 200))
     model, curve, metrics = train_translator(
-        train, val, vocab, vectors, config, epochs=p["epochs"], batch_size=p["batch_size"], lr=p["lr"],
+        train, val, vocab, vectors, config, epochs=epochs, batch_size=p["batch_size"], lr=p["lr"],
         teacher_forcing=p["teacher_forcing"], patience=p["patience"], seed=p["seed"], device=ctx.device,
-        monitor=p["monitor"], progress=ctx.show_progress)
+        monitor=p["monitor"], progress=ctx.show_progress,
+        targets=token_targets(np.load(ctx.input("chunk") / "token_distances.npy"), p["target_smoothing"])
+        if p["target_smoothing"] > 0 else None)
     save_model(ctx.out / "model.pt", model, config)
     (ctx.out / "vocab.json").write_text(json.dumps(vocab.to_dict()))
     curve.to_parquet(ctx.out / "curve.parquet", index=False)

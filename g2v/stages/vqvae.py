@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from g2v import sizing
 from g2v.models.vqvae import VQVAEConfig
 from g2v.tables import clip_rows, read_vectors
 from g2v.train.common import save_model
@@ -23,22 +24,34 @@ def clip_chunks(meta, z: np.ndarray, split: str, n: int, stride: int) -> np.ndar
     return np.concatenate(out) if out else np.zeros((0, n, z.shape[1]), np.float32)
 
 
+def training_chunk_count(meta, n: int) -> int:
+    """N of g2v/sizing.py: non-overlapping n-frame chunks of the training clips (mirrored copies not counted)."""
+    own = meta[(meta["split"] == "train") & ~meta["mirrored"].astype(bool)]
+    return int(sum(len(rows) // n for _, rows in own.groupby("clip").indices.items()))
+
+
 def run(ctx) -> dict:
     p = ctx.params["vqvae"]
     meta, z = read_vectors(ctx.input("encode") / "latents.parquet", "latent")
     n = p["chunk_len"]
-    train = clip_chunks(meta, z, "train", n, p["stride"])
-    val = clip_chunks(meta, z, "val", n, p["stride"])
+    N = training_chunk_count(meta, n)
+    stride = sizing.resolve(ctx, "vqvae", "stride", p["stride"], sizing.chunk_stride(N, n, "vqvae"))
+    train = clip_chunks(meta, z, "train", n, stride)
+    val = clip_chunks(meta, z, "val", n, stride)
     if len(val) == 0:
         raise ValueError(f"vqvae: no validation chunks of {n} frames; set data.val to a longer clip")
+    K = sizing.resolve(ctx, "vqvae", "codebook_size", p["codebook_size"], sizing.codebook_size(N))
+    batch = sizing.resolve(ctx, "vqvae", "batch_size", p["batch_size"], sizing.batch_size(len(train), 16, 128))
+    epochs = sizing.resolve(ctx, "vqvae", "epochs", p["epochs"], sizing.epochs(len(train), sizing.VQ_PASSES, 10, 100))
     config = VQVAEConfig(input_dim=z.shape[1], chunk_len=n, hidden=p["hidden"], latent_dim=p["latent_dim"],
-                         codebook_size=p["codebook_size"], quantizer=p["quantizer"], beta=p["beta"],
-                         kl_weight=p["kl_weight"], reseed_dead_codes=p["reseed_dead_codes"])
-    model, curve, metrics = train_vqvae(train, val, config, epochs=p["epochs"], batch_size=p["batch_size"],
+                         codebook_size=K, quantizer=p["quantizer"], beta=p["beta"],
+                         kl_weight=p["kl_weight"], reseed_dead_codes=p["reseed_dead_codes"],
+                         **{k: p[k] for k in ("soft_decode", "soft_codebook_loss", "anneal_to") if k in p})
+    model, curve, metrics = train_vqvae(train, val, config, epochs=epochs, batch_size=batch,
                                         lr=p["lr"], patience=p["patience"], seed=p["seed"], device=ctx.device,
                                         progress=ctx.show_progress)
     save_model(ctx.out / "model.pt", model, config)
     curve.to_parquet(ctx.out / "curve.parquet", index=False)
     ctx.table("curve", curve.round(6).to_dict("records"))
-    return {"train_chunks": int(len(train)), "val_chunks": int(len(val)),
+    return {"train_chunks": int(len(train)), "val_chunks": int(len(val)), "training_chunks_n": N,
             **{k: float(v) for k, v in metrics.items()}}

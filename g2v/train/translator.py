@@ -24,7 +24,7 @@ import torch
 from g2v.metrics.tokens import mean_bleu4
 from g2v.models.translator import GenerationContext, Translator, TranslatorConfig
 from g2v.text.timing import ClipWords
-from g2v.text.vocab import PAD, Vocab
+from g2v.text.vocab import PAD, UNK, Vocab
 from g2v.train import common
 from g2v.train.common import EarlyStopping, iterate_minibatches, resolve_device, seed_everything
 
@@ -37,29 +37,26 @@ class TranslatorWindow:
     words: list[str]
     starts: list[float]   # seconds from the window start, one per word
     tokens: list[int]     # the window's gesture tokens (may be empty when only translating)
+    ends: list[float] | None = None  # seconds from the window start; None = words without duration
 
 
 def as_window(item: Any) -> TranslatorWindow:
-    """Accept a TranslatorWindow, a (words, starts, tokens) tuple or a dict with those keys."""
+    """Accept a TranslatorWindow, a (words, starts, tokens[, ends]) tuple or a dict with those keys."""
     if isinstance(item, TranslatorWindow):
         return item
     if isinstance(item, dict):
-        return TranslatorWindow(list(item["words"]), list(item["starts"]), list(item.get("tokens", [])))
-    words, starts, tokens = item
-    return TranslatorWindow(list(words), list(starts), list(tokens))
-
-
-def word_chunk_ids(starts: Sequence[float], chunk_seconds: float, n_chunks: int) -> list[int]:
-    """The chunk of the window each word starts in, clipped to [0, n_chunks) (a word that began
-    before the window counts in chunk 0)."""
-    return [min(max(int(math.floor(s / chunk_seconds)), 0), n_chunks - 1) for s in starts]
+        ends = item.get("ends")
+        return TranslatorWindow(list(item["words"]), list(item["starts"]), list(item.get("tokens", [])),
+                                None if ends is None else list(ends))
+    words, starts, tokens, *rest = item
+    return TranslatorWindow(list(words), list(starts), list(tokens), list(rest[0]) if rest else None)
 
 
 @dataclass
 class WindowTensors:
     words: torch.Tensor    # (N, L) int64, PAD-filled
     lengths: torch.Tensor  # (N,) int64
-    chunks: torch.Tensor   # (N, L) int64
+    times: torch.Tensor    # (N, L, 2) float32: word onset and end in chunks from the window start
     tokens: torch.Tensor | None  # (N, T) int64
 
     def batch(self, idx: torch.Tensor, device: torch.device) -> "WindowTensors":
@@ -67,7 +64,7 @@ class WindowTensors:
         lengths = self.lengths[idx]
         L = max(int(lengths.max()), 1)
         return WindowTensors(self.words[idx, :L].to(device), lengths.to(device),
-                             self.chunks[idx, :L].to(device),
+                             self.times[idx, :L].to(device),
                              None if self.tokens is None else self.tokens[idx].to(device))
 
 
@@ -77,18 +74,21 @@ def encode_windows(windows: Sequence[TranslatorWindow], vocab: Vocab, config: Tr
     n = len(windows)
     L = max([len(w.words) for w in windows] + [1])
     words = torch.full((n, L), PAD, dtype=torch.int64)
-    chunks = torch.zeros((n, L), dtype=torch.int64)
+    times = torch.zeros((n, L, 2), dtype=torch.float32)
     lengths = torch.zeros(n, dtype=torch.int64)
     tokens = torch.zeros((n, config.n_chunks), dtype=torch.int64) if with_tokens else None
     for i, w in enumerate(windows):
         if len(w.starts) != len(w.words):
             raise ValueError(f"{what} {i}: {len(w.words)} words but {len(w.starts)} start times")
+        if w.ends is not None and len(w.ends) != len(w.words):
+            raise ValueError(f"{what} {i}: {len(w.words)} words but {len(w.ends)} end times")
         k = len(w.words)
         lengths[i] = k
         if k:
             words[i, :k] = torch.tensor(vocab.encode(w.words), dtype=torch.int64)
-            chunks[i, :k] = torch.tensor(word_chunk_ids(w.starts, config.chunk_seconds,
-                                                        config.n_chunks), dtype=torch.int64)
+            times[i, :k, 0] = torch.tensor(w.starts, dtype=torch.float32) / config.chunk_seconds
+            times[i, :k, 1] = torch.tensor(w.starts if w.ends is None else w.ends,
+                                           dtype=torch.float32) / config.chunk_seconds
         if tokens is not None:
             if len(w.tokens) != config.n_chunks:
                 raise ValueError(f"{what} {i}: {len(w.tokens)} tokens, expected "
@@ -98,7 +98,28 @@ def encode_windows(windows: Sequence[TranslatorWindow], vocab: Vocab, config: Tr
                 raise ValueError(f"{what} {i}: tokens must lie in [0, {config.n_tokens}), "
                                  f"got {w.tokens}")
             tokens[i] = t
-    return WindowTensors(words, lengths, chunks, tokens)
+    return WindowTensors(words, lengths, times, tokens)
+
+
+def token_targets(distances: np.ndarray, smoothing: float) -> torch.Tensor:
+    """(K, K) training targets: row y keeps 1 - smoothing on y and spreads `smoothing` over the other tokens
+    by how alike their decoded motion is to y's, exp(-d / tau) with tau the median distance from a token to
+    its nearest other token. With hundreds of tokens several decode to nearly the same gesture; plain
+    cross-entropy punishes predicting one of them as much as predicting a token that moves nothing alike."""
+    d = np.asarray(distances, dtype=np.float64)
+    K = d.shape[0]
+    if d.shape != (K, K):
+        raise ValueError(f"token distances must be square, got {d.shape}")
+    if not 0.0 <= smoothing < 1.0:
+        raise ValueError(f"smoothing must be in [0, 1), got {smoothing}")
+    off = d + np.diag(np.full(K, np.inf))
+    tau = max(float(np.median(off.min(axis=1))), 1e-12) if K > 1 else 1.0
+    w = np.exp(-(off - off.min(axis=1, keepdims=True)) / tau)
+    w[~np.isfinite(off)] = 0.0
+    w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
+    q = smoothing * w
+    q[np.arange(K), np.arange(K)] = 1.0 - smoothing if K > 1 else 1.0
+    return torch.as_tensor(q, dtype=torch.float32)
 
 
 @torch.no_grad()
@@ -108,7 +129,7 @@ def _validation_loss(model: Translator, data: WindowTensors, batch_size: int,
     total, count = 0.0, 0
     for idx in iterate_minibatches(len(data.lengths), batch_size, shuffle=False):
         b = data.batch(idx, device)
-        logits = model(b.words, b.lengths, b.tokens, teacher_forcing_ratio=1.0, word_chunks=b.chunks)
+        logits = model(b.words, b.lengths, b.tokens, teacher_forcing_ratio=1.0, times=b.times)
         total += model.sequence_loss(logits, b.tokens).item() * len(idx)
         count += len(idx)
     return total / count
@@ -122,7 +143,7 @@ def _greedy(model: Translator, data: WindowTensors, batch_size: int,
         b = data.batch(idx, device)
         first = b.tokens[:, 0] if model.config.first_token == "given" else None
         out.append(model.generate(b.words, b.lengths, b.tokens.shape[1], first_token=first,
-                                  word_chunks=b.chunks).cpu())
+                                  times=b.times).cpu())
     return torch.cat(out)
 
 
@@ -140,7 +161,8 @@ def train_translator(train_windows: Sequence[Any], val_windows: Sequence[Any], v
                      batch_size: int, lr: float = 1e-3, teacher_forcing: float = 1.0,
                      patience: int | None = None, seed: int = 0,
                      device: str | torch.device = "cpu", grad_clip: float | None = 5.0,
-                     monitor: str = "val_loss", progress: bool = False
+                     monitor: str = "val_loss", progress: bool = False,
+                     targets: torch.Tensor | None = None, word_dropout: float = 0.0
                      ) -> tuple[Translator, pd.DataFrame, dict[str, float]]:
     """Train a translator; return (best model on CPU in eval mode, curve, metrics).
 
@@ -179,6 +201,7 @@ def train_translator(train_windows: Sequence[Any], val_windows: Sequence[Any], v
     model.to(dev)
     optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=lr)
     stopper = EarlyStopping(patience)
+    train_targets = None if targets is None else targets.to(dev)
 
     rows = []
     for epoch in common.progress(range(epochs), "translator", progress, total=epochs):
@@ -186,9 +209,13 @@ def train_translator(train_windows: Sequence[Any], val_windows: Sequence[Any], v
         total = 0.0
         for idx in iterate_minibatches(len(train_w), batch_size, shuffle=True, generator=generator):
             b = train_t.batch(idx, dev)
+            if word_dropout > 0:
+                # Unknown words now and then: the model cannot learn a window by its exact wording.
+                drop = (torch.rand(b.words.shape, generator=generator) < word_dropout).to(dev) & (b.words != PAD)
+                b.words = torch.where(drop, torch.full_like(b.words, UNK), b.words)
             logits = model(b.words, b.lengths, b.tokens, teacher_forcing_ratio=teacher_forcing,
-                           generator=generator, word_chunks=b.chunks)
-            loss = model.sequence_loss(logits, b.tokens)
+                           generator=generator, times=b.times)
+            loss = model.sequence_loss(logits, b.tokens, train_targets)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if grad_clip is not None:
@@ -249,7 +276,7 @@ def translate_windows(model: Translator, windows: Sequence[Any], vocab: Vocab, *
         tokens = model.generate(b.words, b.lengths, config.n_chunks,
                                 first_token=None if first is None else first[idx].to(device),
                                 strategy=strategy, temperature=temperature, top_k=top_k,
-                                generator=generator, word_chunks=b.chunks)
+                                generator=generator, times=b.times)
         out.extend(tokens.cpu().tolist())
     return out
 
@@ -282,14 +309,14 @@ def translate_clip(model: Translator, vocab: Vocab, words: Sequence[str], starts
     chunk0 = 0
     while True:
         t0 = chunk0 * config.chunk_seconds
-        ws, ss, _ = clip.overlapping(t0, t0 + T * config.chunk_seconds)
-        window = TranslatorWindow(ws, [s - t0 for s in ss], [])
+        ws, ss, es = clip.overlapping(t0, t0 + T * config.chunk_seconds)
+        window = TranslatorWindow(ws, [s - t0 for s in ss], [], [e - t0 for e in es])
         b = encode_windows([window], vocab, config, with_tokens=False).batch(torch.tensor([0]), device)
         tokens, context = model.generate(b.words, b.lengths, T,
                                          first_token=None if first is None else first.to(device),
                                          strategy=strategy, temperature=temperature, top_k=top_k,
                                          generator=generator, context=context,
-                                         word_chunks=b.chunks, return_context=True)
+                                         times=b.times, return_context=True)
         row = tokens[0].tolist()
         out.extend(row if not out else row[1:])  # token 0 repeats the previous window's last
         if len(out) >= n_chunks:

@@ -23,7 +23,7 @@ import pandas as pd
 import torch
 from sklearn.cluster import KMeans
 
-from g2v.models.vqvae import VQVAE, VQVAEConfig
+from g2v.models.vqvae import VQVAE, SoftQuantizer, VQVAEConfig
 from g2v.train import common
 from g2v.train.common import EarlyStopping, iterate_minibatches, resolve_device, seed_everything
 
@@ -179,6 +179,9 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
     reseeded_total = 0
     for epoch in common.progress(range(epochs), f"VQ-VAE ({config.quantizer})", progress, total=epochs):
         model.train()
+        if isinstance(model.quantizer, SoftQuantizer) and config.anneal_to != 1.0:
+            frac = min(1.0, epoch / max(1.0, 0.7 * (epochs - 1)))
+            model.quantizer.sharpness.fill_(config.anneal_to ** frac)
         recon_sum, aux_sum, epoch_tokens = 0.0, 0.0, []
         for idx in iterate_minibatches(len(x_train), batch_size, shuffle=True, generator=generator):
             x = x_train[idx.to(dev)]
@@ -193,8 +196,8 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
             aux_sum += aux.item() * len(idx)
             epoch_tokens.append(tokens.detach())
         epoch_tokens = torch.cat(epoch_tokens)
-        val_recon, _, val_tokens = evaluate(model, x_val, batch_size, token_mse=False)
-        stop = stopper.step(val_recon, model, epoch)
+        val_recon, val_token_recon, val_tokens = evaluate(model, x_val, batch_size, token_mse=vq)
+        stop = stopper.step(val_token_recon if vq else val_recon, model, epoch)
         reseeded = 0
         if vq and config.reseed_dead_codes and not stop and epoch + 1 < epochs:
             reseeded = _reseed_dead(model, epoch_tokens, x_train, batch_size, generator)
@@ -203,6 +206,7 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
             "epoch": epoch,
             "train_recon": recon_sum / len(x_train),
             "val_recon": val_recon,
+            "val_token_recon": val_token_recon,
             "train_ppl": token_perplexity(epoch_tokens, K) if vq else float("nan"),
             "val_ppl": token_perplexity(val_tokens, K) if vq else float("nan"),
             "train_aux": aux_sum / len(x_train),
@@ -239,6 +243,6 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
         "epochs_run": len(rows),
         "reseeded_total": reseeded_total,
     }
-    columns = ["epoch", "train_recon", "val_recon", "train_ppl", "val_ppl", "train_aux",
+    columns = ["epoch", "train_recon", "val_recon", "val_token_recon", "train_ppl", "val_ppl", "train_aux",
                "codes_used", "reseeded"]
     return model, pd.DataFrame(rows, columns=columns), metrics
