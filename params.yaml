@@ -84,8 +84,8 @@ translator:
   dropout: 0.1
   first_token: predict       # predict (from a start symbol) | given (released code)
   timing: relative           # how word times reach the model: relative (onset vs the chunk decoded) | chunk | none
-  teacher_forcing: 1.0
-  target_smoothing: 0.0      # share of each target spread over tokens whose motion is alike (0 = plain cross-entropy)
+  teacher_forcing: 0.0       # share of decoder steps fed the true previous token (paper: 1.0); 0 = free-running
+  target_smoothing: 0.3      # share of each target spread over tokens whose motion is alike (0 = plain cross-entropy)
   monitor: val_token_acc     # which epoch to keep: val_token_acc | val_loss (teacher-forced) | last
   lr: 0.001
   epochs: auto               # auto: 40,000 window presentations, in [20, 200]
@@ -98,7 +98,7 @@ generate:
   strategy: greedy           # greedy | sample
   temperature: 1.0
   top_k: 0
-  decoder: vqvae             # vqvae (Algorithm 1) | retrieval (released code: a real training chunk per token)
+  decoder: retrieval         # retrieval (released code: a real training chunk per token) | vqvae (Algorithm 1)
   boundary_frames: 4         # frames blended across each chunk boundary
   savgol_window: 9           # Savitzky-Golay window (frames, odd; 0 = off)
   savgol_order: 3

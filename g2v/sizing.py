@@ -13,8 +13,8 @@ at 20 fps in 20-frame chunks give N = 14,640, written PAPER_CHUNKS below.
   The square root keeps the average number of chunks per code growing with the corpus (about 28 at the
   paper's scale, about 4 on five minutes of motion) instead of fixed, which is what lets a small corpus
   still have a token for each gesture and its phase.
-- vqvae.stride: chunk_len / 4 below one hour of training motion, chunk_len / 2 (the paper's 10 frames)
-  above: a small corpus needs the extra, shifted chunks to see each gesture at many phases.
+- vqvae.stride: chunk_len / 4 below N = 3,600 (one hour of training motion in the paper's 1-s chunks),
+  chunk_len / 2 (the paper's 10 frames) above: a small corpus needs the extra, shifted chunks to see each gesture at many phases.
 - vqvae.batch_size: a power of two near N_train / 32 (N_train: chunks at that stride), within [16, 128], so a
   small corpus still takes 32 optimiser steps an epoch and the paper's corpus gets the released 128.
 - vqvae.epochs: enough epochs for VQ_PASSES chunk presentations, within [10, 100]; 10 (the released code)
@@ -35,7 +35,7 @@ AUTO = "auto"
 PAPER_CHUNKS = 14_640       # Trinity training set: 244 min x 60 s x 20 fps / 20 frames
 PAPER_CODEBOOK = 512
 MIN_CODEBOOK = 16
-ONE_HOUR_CHUNKS = 3_600     # one hour of motion in 1-s chunks
+ONE_HOUR_CHUNKS = 3_600     # one hour of motion in the paper's 1-s chunks (20 frames at 20 fps)
 VQ_PASSES = 30_000          # chunk presentations the VQ-VAE gets on a small corpus
 TRANSLATOR_PASSES = 40_000  # window presentations the translator gets on a small corpus
 
@@ -61,7 +61,8 @@ def chunk_stride(n_chunks: int, chunk_len: int, what: str) -> tuple[int, str]:
     else:
         stride = max(1, chunk_len // 4) if small else chunk_len
     return stride, (f"{'chunk_len / 4' if small else ('chunk_len / 2' if what == 'vqvae' else 'chunk_len')}: "
-                    f"N = {n_chunks} training chunks is {'under' if small else 'over'} one hour")
+                    f"N = {n_chunks} training chunks is {'under' if small else 'over'} {ONE_HOUR_CHUNKS} "
+                    "(one hour in the paper's 1-s chunks)")
 
 
 def batch_size(n_samples: int, lo: int, hi: int) -> tuple[int, str]:

@@ -107,11 +107,13 @@ def _write_stamps(cache_file: Path, stamps: dict) -> None:
     os.replace(tmp, cache_file)
 
 
-def check_artifact(art: Path, key: str | None, cache_file: Path | None, full: bool = False) -> Verdict:
+def check_artifact(art: Path, key: str | None, cache_file: Path | None, full: bool = False,
+                   write: bool = True) -> Verdict:
     """Whether `art` is a finished artifact (of `key`, if given) whose files match its manifest.
 
     full=True re-reads every file whatever the stat cache says (`g2v verify`). Stamps of files found intact
-    are written back to `cache_file` (None: nothing is written, as for a folder that is not yet a store).
+    are written back to `cache_file` (None: nothing is written, as for a folder that is not yet a store;
+    write=False: the stamps are read but never written, for readers that promise not to touch the store).
     """
     manifest, problem = load_manifest(art)
     if manifest is None:
@@ -158,7 +160,7 @@ def check_artifact(art: Path, key: str | None, cache_file: Path | None, full: bo
         verdict.state, verdict.problems = "incomplete", incomplete + damaged
     elif damaged:
         verdict.state, verdict.problems = "damaged", damaged
-    if cache_file is not None and fresh != stamps:
+    if write and cache_file is not None and fresh != stamps:
         try:
             _write_stamps(cache_file, fresh)
         except OSError:

@@ -45,8 +45,11 @@ class NotAStoreError(ParamError):
 
 
 class Store:
-    def __init__(self, root: str | Path):
+    def __init__(self, root: str | Path, read_only: bool = False):
         self.root = Path(root).resolve()
+        # read_only: a reader that promises to leave the store as it found it (g2v serve); artifacts are still
+        # checked against their manifests, the stat cache is only not refreshed.
+        self.read_only = read_only
         self._created = False
 
     # --- paths -------------------------------------------------------------------------------------------
@@ -126,10 +129,10 @@ class Store:
 
     def check(self, stage: str, key: str, full: bool = False) -> Verdict:
         art = self.path(stage, key)
-        return check_artifact(art, key, self._stamps(art), full)
+        return check_artifact(art, key, self._stamps(art), full, write=not self.read_only)
 
     def check_dir(self, art: Path, key: str | None = None, full: bool = False) -> Verdict:
-        return check_artifact(art, key, self._stamps(art), full)
+        return check_artifact(art, key, self._stamps(art), full, write=not self.read_only)
 
     def is_complete(self, stage: str, key: str) -> bool:
         return self.check(stage, key).ok

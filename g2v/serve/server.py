@@ -43,11 +43,11 @@ def load_service(opts: ServeOptions) -> "MotionService":
 
     params = load_params(opts.params_file if opts.params_file is not None else default_params_file(),
                          opts.overrides)
-    store = Store(opts.store or default_store())
+    store = Store(opts.store or default_store(), read_only=True)
     key = opts.key
     if key is None and names_a_run(opts.params_file, opts.overrides):
         from g2v.engine.plan import build_plan
-        # Only keys are computed; like every g2v command this may refresh the store's .cache of file hashes.
+        # Only keys are computed; the store is opened read-only, so not even its .cache of file hashes changes.
         key = build_plan(params, store, until="translator").stages["translator"].key
         if not store.is_complete("translator", key):
             raise FileNotFoundError(f"the translator these params train ({key[:8]}) is not in {store.root}: "
