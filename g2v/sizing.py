@@ -19,8 +19,8 @@ at 20 fps in 20-frame chunks give N = 14,640, written PAPER_CHUNKS below.
   small corpus still takes 32 optimiser steps an epoch and the paper's corpus gets the released 128.
 - vqvae.epochs: enough epochs for VQ_PASSES chunk presentations, within [10, 100]; 10 (the released code)
   at the paper's scale. Early stopping (`patience`) ends training sooner when validation stops improving.
-- chunk.window_stride: chunk_len / 4 below one hour (every window is also a phase-shifted view of its
-  gestures), chunk_len (the released code's 20 frames) above.
+- chunk.window_stride: chunk_len / 4, and at least a quarter of a second, below one hour (every window is
+  also a phase-shifted view of its gestures), chunk_len (the released code's 20 frames) above.
 - translator.epochs: as for the VQ-VAE, over translator windows.
 
 Every chosen value is recorded with its rule in the stage's manifest ("chosen"), shown by `g2v show` and in
@@ -54,14 +54,17 @@ def codebook_size(n_chunks: int) -> tuple[int, str]:
                f"N = {n_chunks} training chunks")
 
 
-def chunk_stride(n_chunks: int, chunk_len: int, what: str) -> tuple[int, str]:
+def chunk_stride(n_chunks: int, chunk_len: int, what: str, min_frames: int = 1) -> tuple[int, str]:
+    """min_frames: the finest stride worth taking (translator windows: a quarter of a second, since a
+    window of 1-frame chunks shifted by one frame shows its gestures at no phase it has not shown)."""
     small = n_chunks < ONE_HOUR_CHUNKS
     if what == "vqvae":
         stride = max(1, chunk_len // 4) if small else max(1, chunk_len // 2)
     else:
-        stride = max(1, chunk_len // 4) if small else chunk_len
-    return stride, (f"{'chunk_len / 4' if small else ('chunk_len / 2' if what == 'vqvae' else 'chunk_len')}: "
-                    f"N = {n_chunks} training chunks is {'under' if small else 'over'} {ONE_HOUR_CHUNKS} "
+        stride = max(min_frames, chunk_len // 4) if small else chunk_len
+    floor = f", at least {min_frames} frames" if small and min_frames > 1 else ""
+    return stride, (f"{'chunk_len / 4' if small else ('chunk_len / 2' if what == 'vqvae' else 'chunk_len')}"
+                    f"{floor}: N = {n_chunks} training chunks is {'under' if small else 'over'} {ONE_HOUR_CHUNKS} "
                     "(one hour in the paper's 1-s chunks)")
 
 

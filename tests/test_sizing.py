@@ -22,6 +22,9 @@ def test_strides_are_finer_below_one_hour():
     assert sizing.chunk_stride(1000, 20, "chunk")[0] == 5
     assert sizing.chunk_stride(sizing.PAPER_CHUNKS, 20, "chunk")[0] == 20   # the released code's windows
     assert sizing.chunk_stride(10, 2, "vqvae")[0] == 1
+    # Windows of 1-frame chunks still move by a quarter of a second, not by one frame.
+    assert sizing.chunk_stride(1000, 1, "chunk", min_frames=5)[0] == 5
+    assert sizing.chunk_stride(1000, 20, "chunk", min_frames=5)[0] == 5
 
 
 def test_epochs_and_batches():

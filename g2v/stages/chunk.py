@@ -40,7 +40,8 @@ def run(ctx) -> dict:
         raise ValueError(f"chunk.window_frames ({W}) must be a multiple of vqvae.chunk_len ({n})")
     meta, z = read_vectors(ctx.input("encode") / "latents.parquet", "latent")
     stride = sizing.resolve(ctx, "chunk", "window_stride", c["window_stride"],
-                            sizing.chunk_stride(training_chunk_count(meta, n), n, "chunk"))
+                            sizing.chunk_stride(training_chunk_count(meta, n), n, "chunk",
+                                                min_frames=max(1, round(fps / 4))))
     words = pd.read_parquet(ctx.input("ingest") / "words.parquet")
     by_clip = {clip: ClipWords.from_table(rows) for clip, rows in words.groupby("clip")}
 
