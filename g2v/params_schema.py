@@ -102,7 +102,9 @@ RULES: dict[str, Rule] = {
     "translator.seed": SEED,
 
     "generate.strategy": Choice("greedy", "sample"),
-    "generate.temperature": Float(above=0),
+    # Sampling divides the logits by the temperature: far below 0.01 they overflow float32 and the sampler gets
+    # NaN; that cold, sampling is greedy choice anyway (g2v serve takes the same range).
+    "generate.temperature": Float(min=0.01, max=100),
     "generate.top_k": Int(min=0),
     "generate.decoder": Choice("vqvae", "retrieval"),
     "generate.boundary_frames": Int(min=0),

@@ -35,8 +35,8 @@ class GenerateRequest(BaseModel):
     words: list[TimedWord] | None = Field(None, description="the words with their times, e.g. from the TTS "
                                                              "engine; start times must not decrease")
     strategy: Literal["greedy", "sample"] | None = Field(None, description="token choice (default: the run's)")
-    # Below 0.01 the logits / temperature of a confident model overflow float32 and sampling fails; sampling
-    # that cold is greedy choice anyway.
+    # The range params_schema gives generate.temperature: far below 0.01 the logits / temperature overflow
+    # float32 and sampling fails; sampling that cold is greedy choice anyway.
     temperature: float | None = Field(None, ge=TEMPERATURE_MIN, le=TEMPERATURE_MAX, allow_inf_nan=False,
                                       description="sampling temperature (default: the run's)")
     seed: int | None = Field(None, ge=0, le=SEED_MAX, description="random seed (default: the run's)")
