@@ -1,10 +1,15 @@
 """`g2v serve`: choose a run's models, load them once, serve them with uvicorn until interrupted."""
 from __future__ import annotations
 
+import shutil
 import signal
 import sys
+import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
+
+from g2v.engine.store import Store
 
 if TYPE_CHECKING:  # the models' modules load torch: `g2v --help` and the parser must not pay for that
     from g2v.serve.motion import MotionService
@@ -35,15 +40,40 @@ def names_a_run(params_file: str | None, overrides: list[str]) -> bool:
     return params_file is not None or any(o.split(".", 1)[0].strip() != "generate" for o in overrides)
 
 
+class ReadOnlyStore(Store):
+    """A store the service reads and never writes into. Checking an artifact's files against its manifest
+    refreshes the store's stamps of files found intact (.cache/verified/); here those stamps are read from, and
+    refreshed in, a private copy instead, so a file whose stamp is current is still not re-read."""
+
+    def __init__(self, root, scratch: Path):
+        super().__init__(root)
+        self._scratch = Path(scratch)
+
+    def _stamps(self, art: Path) -> Path | None:
+        real = super()._stamps(art)
+        if real is None:
+            return None
+        copy = self._scratch / art.parent.name / real.name
+        if not copy.exists():
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            if real.is_file():
+                shutil.copyfile(real, copy)
+        return copy
+
+
 def load_service(opts: ServeOptions) -> "MotionService":
     from g2v.engine.session import default_params_file, default_store
-    from g2v.engine.store import Store
     from g2v.params import load_params
-    from g2v.serve.motion import MotionService
 
     params = load_params(opts.params_file if opts.params_file is not None else default_params_file(),
                          opts.overrides)
-    store = Store(opts.store or default_store())
+    with tempfile.TemporaryDirectory(prefix="g2v-serve-stamps-") as scratch:
+        return _load(opts, params, ReadOnlyStore(opts.store or default_store(), Path(scratch)))
+
+
+def _load(opts: ServeOptions, params: dict, store: Store) -> "MotionService":
+    from g2v.serve.motion import MotionService
+
     key = opts.key
     if key is None and names_a_run(opts.params_file, opts.overrides):
         from g2v.engine.plan import build_plan
