@@ -9,6 +9,7 @@ Goals: p50 <= 30 ms for one client, p95 <= 100 ms at 8 clients.
     python bench/serve.py                                  # trains the default models first (temp store)
     python bench/serve.py --store artifacts                # the last run's models in an existing store
     python bench/serve.py --store artifacts --format bvh --workers 2
+    python bench/serve.py --store artifacts --set generate.decoder=retrieval   # a request default of the service
 """
 from __future__ import annotations
 
@@ -47,9 +48,10 @@ def get_json(port: int, path: str) -> dict:
     return json.loads(conn.getresponse().read())
 
 
-def start_service(store: Path, port: int, workers: int, key: str | None) -> subprocess.Popen:
+def start_service(store: Path, port: int, workers: int, key: str | None, overrides: list[str]) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "g2v.cli", "serve", "--store", str(store), "--port", str(port),
-           "--workers", str(workers)] + (["--key", key] if key else [])
+           "--workers", str(workers)] + (["--key", key] if key else []) \
+        + [a for o in overrides for a in ("--set", o)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.time() + 180
     while True:
@@ -132,6 +134,8 @@ def main() -> None:
     ap.add_argument("--clients", type=int, default=8, help="concurrent clients of the second run")
     ap.add_argument("--requests", type=int, default=200, help="requests per run")
     ap.add_argument("--warmup", type=int, default=10)
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="generate.KEY=VALUE",
+                    help="g2v serve --set (repeatable), e.g. generate.decoder=retrieval")
     args = ap.parse_args()
 
     from g2v.serve.server import ServeOptions
@@ -146,7 +150,7 @@ def main() -> None:
             print(f"trained the models with default params in {time.perf_counter() - t0:.1f} s")
         port = free_port()
         t0 = time.perf_counter()
-        proc = start_service(store, port, workers, args.key)
+        proc = start_service(store, port, workers, args.key, args.overrides)
         print(f"g2v serve up in {time.perf_counter() - t0:.1f} s ({workers} worker(s)); "
               f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         # As the service spaces plain text: one word per 1 / speaking_rate seconds, and half a second after.
@@ -163,7 +167,8 @@ def main() -> None:
                 results.append((clients, p50, p95))
                 cpu = f"   service CPU {(cpu1 - cpu0) / len(ms) * 1000:5.1f} ms/request" if cpu0 is not None else ""
                 print(f"{clients} client(s), {len(ms)} requests, {seconds:.1f}-s utterances, {args.format}: "
-                      f"p50 {p50:6.1f} ms   p95 {p95:6.1f} ms   {len(ms) / wall:6.1f} requests/s{cpu}")
+                      f"p50 {p50:6.1f} ms   p95 {p95:6.1f} ms   {len(ms) / wall:6.1f} requests/s{cpu}   "
+                      f"load average {os.getloadavg()[0]:.1f}")
         finally:
             proc.send_signal(signal.SIGINT)
             try:

@@ -16,6 +16,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
+import torch
 from scipy.spatial.transform import Rotation
 
 from g2v.cli import main as g2v_main
@@ -25,9 +26,12 @@ from g2v.generation import resolve_models
 from g2v.motion.bvh import parse_bvh_text
 from g2v.params import load_params
 from g2v.serve.app import create_app
+from g2v.serve.batching import Batcher
 from g2v.serve.motion import MotionService
 from g2v.serve.schemas import Motion
 from g2v.serve.server import ServeOptions, load_service, names_a_run
+from g2v.serve.tokens import TokenJob, n_windows
+from g2v.train.translator import translate_clip
 
 TINY = Path(__file__).resolve().parent / "tiny_params.yaml"
 ROOT = Path(__file__).resolve().parents[1]
@@ -177,6 +181,91 @@ def test_answers_are_the_same_under_concurrent_requests(client):
     assert all(r.status_code == 200 and r.content == alone for r in answers)
 
 
+def _random_jobs(rng: np.random.Generator, vocab_words: list[str], n: int) -> list[TokenJob]:
+    jobs = []
+    for _ in range(n):
+        k = int(rng.integers(0, 30))
+        starts = np.cumsum(rng.uniform(0.05, 0.9, k))
+        ends = starts + rng.uniform(0.05, 0.7, k)
+        seconds = (ends[-1] if k else 0.0) + 0.5 + rng.uniform(0, 4)   # some windows end up without words
+        jobs.append(TokenJob([str(w) for w in rng.choice(vocab_words + ["zzyzx"], k)], starts.tolist(),
+                             ends.tolist(), int(np.ceil(seconds)), strategy=str(rng.choice(["greedy", "sample"])),
+                             temperature=float(rng.choice([0.3, 1.0, 2.5])), top_k=int(rng.choice([0, 5])),
+                             seed=int(rng.integers(0, 2**32 - 1))))
+    return jobs
+
+
+def test_batched_decoding_gives_each_utterance_translate_clips_tokens(service):
+    """Decoded together, each utterance gets the tokens it gets alone (translate_clip, as `g2v generate`), its
+    sampling drawn from its own seed; the logits agree to float rounding (stacked rows may sum in another
+    order), far below what could change a choice."""
+    gen = service.gen
+    first = gen.first_token if gen.translator.config.first_token == "given" else None
+    vocab_words = list(gen.vocab.words[2:])
+    jobs = _random_jobs(np.random.default_rng(0), vocab_words, 12)
+    logits: list = []
+    got = service.decoder.tokens(jobs, logits_out=logits)
+    for job, tokens, lg in zip(jobs, got, logits):
+        want = translate_clip(gen.translator, gen.vocab, job.words, job.starts, job.ends, job.n_chunks,
+                              first_token=first, strategy=job.strategy, temperature=job.temperature,
+                              top_k=job.top_k, seed=job.seed)
+        assert tokens == want and len(tokens) == job.n_chunks
+        alone: list = []
+        assert service.decoder.tokens([TokenJob(job.words, job.starts, job.ends, job.n_chunks, job.strategy,
+                                                job.temperature, job.top_k, job.seed)], logits_out=alone) == [want]
+        assert lg.shape == alone[0].shape and torch.allclose(lg, alone[0], rtol=0, atol=1e-4)
+    assert service.decoder.tokens([]) == []
+    T = gen.translator.config.n_chunks
+    assert [n_windows(n, T) for n in (0, 1, T, T + 1, 2 * T - 1, 2 * T)] == [0, 1, 1, 2, 2, 3]
+
+
+def test_batcher_takes_every_waiting_request_and_isolates_a_failure():
+    entered, release = threading.Event(), threading.Event()
+    seen: list[list[int]] = []
+
+    def run(jobs):
+        seen.append(list(jobs))
+        entered.set()
+        release.wait(10)   # the first pass holds the thread while the others queue up
+        if 13 in jobs and len(jobs) == 1:
+            raise ValueError("13 fails")
+        if 13 in jobs:
+            raise ValueError("a batch with 13 fails")
+        return [j * 2 for j in jobs]
+
+    b = Batcher(run, max_batch=4)
+    try:
+        futures = [b.submit(1)]
+        assert entered.wait(10)
+        futures += [b.submit(j) for j in (2, 3, 13, 5, 6)]
+        release.set()
+        assert [f.result(10) for f in futures[:3]] == [2, 4, 6] and futures[4].result(10) == 10
+        with pytest.raises(ValueError, match="^13 fails"):
+            futures[3].result(10)
+        assert futures[5].result(10) == 12
+    finally:
+        b.close()
+    # 1 alone (the others arrived while it ran), then 2, 3, 13, 5 together, which failed and went one by one.
+    assert seen[0] == [1] and seen[1] == [2, 3, 13, 5] and [2] in seen and [13] in seen
+    assert sum(n * k for n, k in b.sizes.items()) == 6
+    with pytest.raises(RuntimeError, match="closed"):
+        b.submit(1)
+
+
+def test_concurrent_requests_share_a_translator_pass(service):
+    """With a batching window, requests sent together are decoded together, each as it would be alone."""
+    app = create_app(service, workers=2, batch_window_s=0.05)
+    body = {"text": TEXT, "strategy": "sample"}
+    with ThreadServer(app) as url, httpx.Client(base_url=url, timeout=60) as c:
+        alone = {seed: c.post("/generate", json={**body, "seed": seed}).content for seed in (5, 6)}
+        with ThreadPoolExecutor(8) as pool:
+            answers = list(pool.map(lambda i: httpx.post(url + "/generate", json={**body, "seed": 5 + i % 2},
+                                                         timeout=60), range(16)))
+    assert all(r.status_code == 200 for r in answers)
+    assert all(r.content == alone[5 + i % 2] for i, r in enumerate(answers))
+    assert max(app.state.batcher.sizes) > 1
+
+
 # --- bad requests -----------------------------------------------------------------------------------------------
 
 def _w(*triples):
@@ -205,6 +294,9 @@ BAD = [
      "unknown field 'words[0].pitch' (fields: word, start, end)"),
     ("unknown strategy", {"text": "hi", "strategy": "beam"}, {}, {}, 422, "strategy"),
     ("zero temperature", {"text": "hi", "temperature": 0}, {}, {}, 422, "temperature"),
+    # Far below 0.01 the logits / temperature overflow float32 and sampling would get NaN.
+    ("temperature too cold", {"text": "hi", "strategy": "sample", "temperature": 1e-40}, {}, {}, 422,
+     "temperature: Input should be greater than or equal to 0.01"),
     ("negative seed", {"text": "hi", "seed": -1}, {}, {}, 422, "seed"),
     ("seed too large", {"text": "hi", "seed": 2**40}, {}, {}, 422, "seed"),
     ("text not a string", {"text": 5}, {}, {}, 422, "text"),
@@ -259,12 +351,14 @@ def test_a_failing_model_gives_500_and_the_service_goes_on(client, service, monk
     def broken(*args, **kwargs):
         raise RuntimeError("probability tensor contains nan\nsecond line")
 
-    monkeypatch.setattr(service.gen, "motion", broken)
-    for fmt in ("json", "bvh"):
-        r = client.post(f"/generate?format={fmt}", json={"text": "hi"})
-        assert r.status_code == 500 and "RuntimeError: probability tensor contains nan" in _one_line_error(r)
-    monkeypatch.undo()
-    assert client.post("/generate", json={"text": "hi"}).status_code == 200
+    # The translator's batched pass, and what follows it on the worker threads.
+    for owner, name in ((service.decoder, "tokens"), (service.gen, "decode")):
+        monkeypatch.setattr(owner, name, broken)
+        for fmt in ("json", "bvh"):
+            r = client.post(f"/generate?format={fmt}", json={"text": "hi"})
+            assert r.status_code == 500 and "RuntimeError: probability tensor contains nan" in _one_line_error(r)
+        monkeypatch.undo()
+        assert client.post("/generate", json={"text": "hi"}).status_code == 200
 
 
 def test_accept_header_choice(client):

@@ -1,9 +1,11 @@
 """The FastAPI application of `g2v serve`: POST /generate, GET /health, GET /skeleton, and /docs from FastAPI.
 
-A request is parsed and checked on the event loop (well under a millisecond); its motion is made on a pool of
-`workers` threads. So at most `workers` utterances are computed at once and the others wait their turn, instead
-of all sharing two cores and all finishing late. Each one runs torch on a single intra-op thread (server.py
-sets that): an utterance is a chain of tiny GRU steps, which a second thread only slows down.
+A request is parsed and checked on the event loop (well under a millisecond). Its gesture tokens come from the
+Batcher's thread, which decodes every request waiting at once (g2v/serve/batching.py): at 8 concurrent clients
+one pass of the translator serves all 8 for little more than one costs. The rest of its answer (decoding the
+tokens, smoothing, the JSON or BVH) is made on a pool of `workers` threads, while the batcher decodes the next
+requests. Torch runs on a single intra-op thread (server.py sets that): an utterance is a chain of tiny GRU
+steps, which a second thread only slows down, and the second core goes to the other threads.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, PlainTextResponse, Response
 from starlette.exceptions import HTTPException
 
+from g2v.serve.batching import Batcher
 from g2v.serve.http import BodyLimit, answer_format, validation_error
 from g2v.serve.motion import MotionService, RequestError
 from g2v.serve.schemas import ErrorBody, GenerateRequest, Health, Motion, TimedWord
@@ -26,6 +29,7 @@ from g2v.serve.schemas import ErrorBody, GenerateRequest, Health, Motion, TimedW
 log = logging.getLogger("g2v.serve")
 
 MAX_BODY_BYTES = 64 * 1024   # about 1,000 timed words: far past the longest utterance the service takes
+MAX_BATCH = 16               # utterances per pass of the translator (the service allows 64 connections)
 BVH_MEDIA = "text/plain; charset=utf-8"
 
 DESCRIPTION = """\
@@ -45,19 +49,23 @@ _ERRORS = {status: {"model": ErrorBody, "description": why} for status, why in (
 )}
 
 
-def create_app(service: MotionService, workers: int = 1, max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
+def create_app(service: MotionService, workers: int = 2, max_body_bytes: int = MAX_BODY_BYTES,
+               max_batch: int = MAX_BATCH, batch_window_s: float = 0.0) -> FastAPI:
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
     pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="g2v-motion")
+    batcher = Batcher(service.tokens, max_batch=max_batch, window_s=batch_window_s, name="g2v-tokens")
 
     @asynccontextmanager
     async def lifespan(_app):
         try:
             yield
         finally:
+            batcher.close()
             pool.shutdown(wait=True, cancel_futures=True)
 
     app = FastAPI(title="g2v serve", description=DESCRIPTION, version="1", lifespan=lifespan)
+    app.state.batcher = batcher
     app.add_middleware(BodyLimit, max_bytes=max_body_bytes)
     fields = {"": tuple(GenerateRequest.model_fields), "words[]": tuple(TimedWord.model_fields)}
 
@@ -104,7 +112,9 @@ def create_app(service: MotionService, workers: int = 1, max_body_bytes: int = M
             utterance = service.from_words([(w.word, w.start, w.end) for w in body.words])
         params = service.settings(body.strategy, body.temperature, body.seed)
         try:
-            data = await asyncio.get_running_loop().run_in_executor(pool, _answer, service, kind, utterance, params)
+            tokens = await asyncio.wrap_future(batcher.submit(service.job(utterance, params)))
+            data = await asyncio.get_running_loop().run_in_executor(pool, _answer, service, kind, utterance, params,
+                                                                    tokens)
         except Exception as e:  # the models failed on this one utterance: say so and keep serving
             log.exception("generation failed")
             raise RequestError(f"the models failed on this utterance: {type(e).__name__}: {e}", 500) from None
@@ -125,13 +135,13 @@ def create_app(service: MotionService, workers: int = 1, max_body_bytes: int = M
     return app
 
 
-def _answer(service: MotionService, kind: str, utterance, params: dict) -> bytes:
-    """The body of one answer, made on a worker thread. The JSON is written once by pydantic_core rather than
-    through FastAPI's response model (validate, then serialise again): about 1 ms less of a ~30 ms answer. The
-    tests check the answers against the schema instead."""
+def _answer(service: MotionService, kind: str, utterance, params: dict, tokens: list[int]) -> bytes:
+    """The body of one answer from its tokens, made on a worker thread. The JSON is written once by
+    pydantic_core rather than through FastAPI's response model (validate, then serialise again), which saves
+    about 1 ms an answer. The tests check the answers against the schema instead."""
     if kind == "bvh":
-        return service.bvh(utterance, params)
-    return pydantic_core.to_json(service.rotations(utterance, params))
+        return service.bvh(utterance, params, tokens)
+    return pydantic_core.to_json(service.rotations(utterance, params, tokens))
 
 
 def _error(status: int, line: str, headers: dict | None = None) -> JSONResponse:

@@ -1,16 +1,21 @@
 """The models of one pipeline run, loaded once, answering utterances: what `g2v serve` does, without HTTP.
 
-Every answer goes through the functions `g2v generate` uses (g2v.generation: timed_words, utterance_motion,
-utterance_to_bvh), so for the same words, settings and seed the service's motion is `g2v generate`'s, and its
-BVH is the same bytes.
+An answer is made in two parts, so that concurrent requests can share the first:
+- `tokens(jobs)`: the gesture tokens of one or more utterances, by the translator's decoding batched over them
+  (g2v.serve.tokens.BatchDecoder, which gives each utterance `translate_clip`'s tokens);
+- `rotations(u, params, tokens)` / `bvh(u, params, tokens)`: the rest of `Generator.motion` (decoding the tokens,
+  projection, smoothing) and the answer's format, per utterance, with the same functions `g2v generate` calls.
+So for the same words, settings and seed the service's motion is `g2v generate`'s, and its BVH is the same bytes
+(tests/test_serve.py checks both against the command).
 
-Nothing here writes into the store. A BVH is written by `utterance_to_bvh` (and so by bvh.write_bvh, the one
-BVH writer) into a private temporary directory, on tmpfs where there is one, and read back at once: a
-string-returning twin of write_bvh would mean editing g2v/motion/bvh.py, whose source is part of every stage's
-key (ingest imports it), so every artifact in every store would go stale for a refactor.
+Nothing here writes into the store. A BVH is written by bvh.write_bvh, the one BVH writer, into a private
+temporary directory, on tmpfs where there is one, and read back at once: a string-returning twin of write_bvh
+would mean editing g2v/motion/bvh.py, whose source is part of every stage's key (ingest imports it), so every
+artifact in every store would go stale for a refactor. For the same reason the serving code lives here and in
+g2v/serve/tokens.py rather than in g2v/generation.py (the generate stage's code).
 
-One MotionService is shared by the request threads: Generator.motion keeps no state between calls that matters
-(its timings are overwritten, its root-position cache is filled by the warm-up before any request arrives).
+One MotionService is shared by the request threads: `Generator.decode` keeps no state between calls that matters
+(its timings are overwritten), the root position is read once at start.
 """
 from __future__ import annotations
 
@@ -26,11 +31,15 @@ import numpy as np
 import pandas as pd
 
 from g2v.errors import ParamError
-from g2v.generation import (Generator, reference_clip, resolve_models, timed_words, transcript_duration,
-                            utterance_motion, utterance_to_bvh)
+from g2v.generation import Generator, reference_clip, resolve_models, timed_words, transcript_duration
+from g2v.motion.bvh import write_bvh
+from g2v.motion.canonical import rotations_from_features
 from g2v.motion.quaternion import quaternions
+from g2v.motion.rotations import project_to_so3
 from g2v.motion.skeleton import CANONICAL_JOINTS
-from g2v.systems import load_corpus_context
+from g2v.motion.smooth import smooth_rotations
+from g2v.serve.tokens import BatchDecoder, TokenJob
+from g2v.systems import bvh_values, load_corpus_context
 from g2v.text.transcripts import words_table
 
 STRATEGIES = ("greedy", "sample")
@@ -80,6 +89,9 @@ class MotionService:
         self._present = [i for i, s in enumerate(source) if s is not None]
         self.joints = [source[i] for i in self._present]
         self.canonical_joints = [CANONICAL_JOINTS[i] for i in self._present]
+        self.decoder = BatchDecoder(gen.translator, gen.vocab,
+                                    gen.first_token if gen.translator.config.first_token == "given" else None)
+        self.root_position = corpus.mean_root_position(self.clip)
         self._tmp = tempfile.TemporaryDirectory(prefix="g2v-serve-", dir=_scratch_dir())
         self.hierarchy = self._warm_up()
 
@@ -158,20 +170,47 @@ class MotionService:
                             f"{self.max_seconds:g} s (g2v serve --max-seconds)")
 
     # --- answers ----------------------------------------------------------------------------------------------
-    def bvh(self, u: Utterance, params: dict) -> bytes:
-        """The BVH `g2v generate` would write for this utterance: the corpus skeleton of self.clip."""
+    def frames(self, u: Utterance) -> int:
+        """Frames of motion for the utterance (as g2v.generation.utterance_motion counts them)."""
+        return max(1, int(round(u.duration * self.gen.fps)))
+
+    def job(self, u: Utterance, params: dict) -> TokenJob:
+        """What the translator is asked for this utterance (Generator.motion's call of Generator.tokens)."""
+        return TokenJob(u.words, u.starts, u.ends, -(-self.frames(u) // self.gen.chunk_len),
+                        strategy=params["strategy"], temperature=params["temperature"], top_k=params["top_k"],
+                        seed=params["seed"])
+
+    def tokens(self, jobs: list[TokenJob]) -> list[list[int]]:
+        """The tokens of several utterances at once (one batched decoding pass); each is translate_clip's."""
+        return self.decoder.tokens(jobs)
+
+    def motion(self, u: Utterance, params: dict, tokens: list[int] | None = None) -> tuple[list[int], np.ndarray]:
+        """Tokens and smoothed rotations (n_frames, 15, 3, 3): Generator.motion, from given tokens (else
+        decoded here alone)."""
+        if tokens is None:
+            tokens = self.tokens([self.job(u, params)])[0]
+        gen = self.gen
+        x = gen.decode(tokens, self.frames(u), seed=params["seed"])
+        R = project_to_so3(rotations_from_features(x))
+        R = smooth_rotations(R, gen.chunk_len, params["boundary_frames"], params["savgol_window"],
+                             params["savgol_order"])
+        return tokens, R
+
+    def bvh(self, u: Utterance, params: dict, tokens: list[int] | None = None) -> bytes:
+        """The BVH `g2v generate` would write for this utterance (g2v.generation.utterance_to_bvh): the corpus
+        skeleton of self.clip, its mean root position."""
+        _, R = self.motion(u, params, tokens)
         path = Path(self._tmp.name) / f"{uuid.uuid4().hex}.bvh"
         try:
-            utterance_to_bvh(self.gen, self.corpus, u.words, u.starts, u.ends, u.duration, path, params,
-                             clip=self.clip)
+            write_bvh(path, self.info.skeleton, 1.0 / self.gen.fps, bvh_values(self.info, R, self.root_position))
             return path.read_bytes()
         finally:
             path.unlink(missing_ok=True)
 
-    def rotations(self, u: Utterance, params: dict) -> dict:
+    def rotations(self, u: Utterance, params: dict, tokens: list[int] | None = None) -> dict:
         """The same motion as data: per frame, each skeleton joint's local rotation as a quaternion (w, x, y, z),
         and the gesture tokens with the seconds each one covers."""
-        tokens, R = utterance_motion(self.gen, u.words, u.starts, u.ends, u.duration, params)
+        tokens, R = self.motion(u, params, tokens)
         q = np.round(quaternions(R[:, self._present]), DECIMALS)
         fps, n, frames = self.gen.fps, self.gen.chunk_len, len(R)
         return {
@@ -198,9 +237,8 @@ class MotionService:
         }
 
     def _warm_up(self) -> str:
-        """One short utterance down both paths: the first torch call of a process is slow, and the warm-up also
-        fills the Generator's root-position cache before request threads share it. Returns the BVH's HIERARCHY
-        section, which GET /skeleton answers."""
+        """One short utterance down both paths: the first torch call of a process is slow. Returns the BVH's
+        HIERARCHY section, which GET /skeleton answers."""
         u = self.from_text("hello")
         self.rotations(u, self.defaults)
         text = self.bvh(u, self.defaults).decode("utf-8")
