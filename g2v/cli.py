@@ -323,8 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one param (repeatable); outside generate.* it picks the run")
     p.add_argument("--key", help="a translator or generate artifact key (prefix) instead")
-    p.add_argument("--workers", type=int, default=1,
-                   help="utterances computed at once, as threads (default: 1); the others wait in order")
+    p.add_argument("--workers", type=int, default=2,
+                   help="threads that turn decoded tokens into answers (default: 2); the translator decodes "
+                        "the requests waiting together on a thread of its own")
     p.add_argument("--max-seconds", type=float, default=DEFAULT_MAX_SECONDS,
                    help=f"longest utterance answered (default: {DEFAULT_MAX_SECONDS:g} s)")
     p.set_defaults(func=cmd_serve)

@@ -30,7 +30,7 @@ class ServeOptions:
     params_file: str | None = None
     overrides: list[str] = field(default_factory=list)
     key: str | None = None
-    workers: int = 1
+    workers: int = 2
     max_seconds: float = DEFAULT_MAX_SECONDS
 
 
@@ -98,8 +98,8 @@ def serve(opts: ServeOptions) -> int:
             if self.started:  # say where only once the port is really ours
                 _announce(opts, service)
 
-    # One intra-op thread per utterance: a second only adds hand-offs between tiny GRU steps, and the
-    # parallelism the cores have goes to serving `workers` utterances at once instead.
+    # One intra-op thread: a second only adds hand-offs between tiny GRU steps, and the other core goes to
+    # the worker threads that finish answers while the translator decodes the next batch.
     torch.set_num_threads(1)
     try:
         service = load_service(opts)
