@@ -446,3 +446,23 @@ def test_g2v_serve_on_a_busy_port_says_so(built_store, capsys):
         assert g2v_main(["serve", "--store", str(built_store), "--port", str(port)]) == 1
     out = capsys.readouterr()
     assert f"could not listen on 127.0.0.1:{port}" in out.err and "http://" not in out.out
+
+
+@pytest.mark.parametrize("first_token, timing", [("given", "relative"), ("predict", "chunk"), ("given", "none")])
+def test_batched_decoding_in_every_translator_mode(first_token, timing):
+    """The modes the default run does not use: a given first token, chunk ids or no timing at all."""
+    from g2v.models.translator import Translator, TranslatorConfig
+    from g2v.serve.tokens import BatchDecoder
+    from g2v.text.vocab import SPECIALS, Vocab
+
+    torch.manual_seed(0)
+    vocab = Vocab(list(SPECIALS) + ["so", "up", "there", "yes"])
+    model = Translator(TranslatorConfig(vocab_size=len(vocab), embed_dim=8, hidden=12, n_tokens=20, token_embed=6,
+                                        first_token=first_token, timing=timing, n_chunks=4)).eval()
+    first = 3 if first_token == "given" else None
+    jobs = _random_jobs(np.random.default_rng(1), ["so", "up", "there", "yes"], 8)
+    got = BatchDecoder(model, vocab, first).tokens(jobs)
+    for job, tokens in zip(jobs, got):
+        assert tokens == translate_clip(model, vocab, job.words, job.starts, job.ends, job.n_chunks,
+                                        first_token=first, strategy=job.strategy, temperature=job.temperature,
+                                        top_k=job.top_k, seed=job.seed)
