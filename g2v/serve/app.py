@@ -1,8 +1,8 @@
 """The FastAPI application of `g2v serve`: POST /generate, GET /health, GET /skeleton, and /docs from FastAPI.
 
 A request is parsed and checked on the event loop (well under a millisecond). Its gesture tokens come from the
-Batcher's thread, which decodes every request waiting at once (g2v/serve/batching.py): at 8 concurrent clients
-one pass of the translator serves all 8 for little more than one costs. The rest of its answer (decoding the
+Batcher's thread, which decodes every request waiting at once (g2v/serve/batching.py): one pass for 8
+utterances took about twice the CPU time of a pass for one (24 against 11 ms, default-size translator). The rest of its answer (decoding the
 tokens, smoothing, the JSON or BVH) is made on a pool of `workers` threads, while the batcher decodes the next
 requests. Torch runs on a single intra-op thread (server.py sets that): an utterance is a chain of tiny GRU
 steps, which a second thread only slows down, and the second core goes to the other threads.
