@@ -1,10 +1,15 @@
 """`g2v serve`: choose a run's models, load them once, serve them with uvicorn until interrupted."""
 from __future__ import annotations
 
+import shutil
 import signal
 import sys
+import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
+
+from g2v.engine.store import Store
 
 if TYPE_CHECKING:  # the models' modules load torch: `g2v --help` and the parser must not pay for that
     from g2v.serve.motion import MotionService
@@ -25,7 +30,7 @@ class ServeOptions:
     params_file: str | None = None
     overrides: list[str] = field(default_factory=list)
     key: str | None = None
-    workers: int = 1
+    workers: int = 2
     max_seconds: float = DEFAULT_MAX_SECONDS
 
 
@@ -35,19 +40,44 @@ def names_a_run(params_file: str | None, overrides: list[str]) -> bool:
     return params_file is not None or any(o.split(".", 1)[0].strip() != "generate" for o in overrides)
 
 
+class ReadOnlyStore(Store):
+    """A store the service reads and never writes into. Checking an artifact's files against its manifest
+    refreshes the store's stamps of files found intact (.cache/verified/); here those stamps are read from, and
+    refreshed in, a private copy instead, so a file whose stamp is current is still not re-read."""
+
+    def __init__(self, root, scratch: Path):
+        super().__init__(root)
+        self._scratch = Path(scratch)
+
+    def _stamps(self, art: Path) -> Path | None:
+        real = super()._stamps(art)
+        if real is None:
+            return None
+        copy = self._scratch / art.parent.name / real.name
+        if not copy.exists():
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            if real.is_file():
+                shutil.copyfile(real, copy)
+        return copy
+
+
 def load_service(opts: ServeOptions) -> "MotionService":
     from g2v.engine.session import default_params_file, default_store
-    from g2v.engine.store import Store
     from g2v.params import load_params
-    from g2v.serve.motion import MotionService
 
     params = load_params(opts.params_file if opts.params_file is not None else default_params_file(),
                          opts.overrides)
-    store = Store(opts.store or default_store(), read_only=True)
+    with tempfile.TemporaryDirectory(prefix="g2v-serve-stamps-") as scratch:
+        return _load(opts, params, ReadOnlyStore(opts.store or default_store(), Path(scratch)))
+
+
+def _load(opts: ServeOptions, params: dict, store: Store) -> "MotionService":
+    from g2v.serve.motion import MotionService
+
     key = opts.key
     if key is None and names_a_run(opts.params_file, opts.overrides):
         from g2v.engine.plan import build_plan
-        # Only keys are computed; the store is opened read-only, so not even its .cache of file hashes changes.
+        # Only keys are computed; like every g2v command this may refresh the store's .cache of file hashes.
         key = build_plan(params, store, until="translator").stages["translator"].key
         if not store.is_complete("translator", key):
             raise FileNotFoundError(f"the translator these params train ({key[:8]}) is not in {store.root}: "
@@ -68,8 +98,8 @@ def serve(opts: ServeOptions) -> int:
             if self.started:  # say where only once the port is really ours
                 _announce(opts, service)
 
-    # One intra-op thread per utterance: a second only adds hand-offs between tiny GRU steps, and the
-    # parallelism the cores have goes to serving `workers` utterances at once instead.
+    # One intra-op thread: a second only adds hand-offs between tiny GRU steps, and the other core goes to
+    # the worker threads that finish answers while the translator decodes the next batch.
     torch.set_num_threads(1)
     try:
         service = load_service(opts)
