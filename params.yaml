@@ -151,6 +151,9 @@ evaluate:
   video_clip: ""             # test clip shown in the video; empty = the first in sorted order
 
 runtime:                     # not part of any key: how to run, not what to compute
-  device: cpu                # cpu | cuda | auto (cuda when available)
+  device: cpu                # cpu | cuda | auto (cuda when available): where the training stages train
+  threads: auto              # torch threads per stage; auto: the run's cores / stages at once, at most the idle ones
+  executor: local            # local (in-process, one stage at a time) | dask (prefect-dask's DaskTaskRunner)
+  dask_address: ""           # executor dask: "" = a LocalCluster started for the run, else tcp://host:port
   progress: true             # progress bars on a terminal
   max_generate_seconds: 600.0  # `g2v generate`: the longest utterance (text or transcript) it accepts, seconds

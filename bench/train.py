@@ -10,6 +10,13 @@
     python bench/train.py                       # both, default params
     python bench/train.py --epochs 5 --repeat 3 --skip-stages
     python bench/train.py --store /tmp/g2v-bench --set vqvae.epochs=10
+    python bench/train.py --epochs 3 --repeat 2 --skip-stages --busy 1 --threads 2     # beside a busy process
+    python bench/train.py --epochs 3 --repeat 2 --skip-stages --busy 1 --threads auto  # as a stage chooses
+    python bench/train.py --epochs 3 --repeat 1 --skip-stages --skip-bare --scale 4    # 4x the chunks
+
+--busy N starts N processes that spin on a core each (pure Python) for the timed loops, the "busy machine".
+--threads auto picks the count as a stage does with runtime.threads: auto (g2v/engine/threads.py), after the
+busy processes have started. --scale K repeats the training chunks K times (the time should grow K-fold).
 
 CPU seconds (this process, all threads) are printed beside wall seconds: on a shared machine the wall time
 says what a user waits, the CPU time what the work costs.
@@ -17,6 +24,7 @@ says what a user waits, the CPU time what the work costs.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import statistics
 import sys
 import tempfile
@@ -37,6 +45,7 @@ from g2v.stages.vqvae import clip_chunks  # noqa: E402
 from g2v.tables import read_vectors  # noqa: E402
 from g2v.train.common import iterate_minibatches, seed_everything  # noqa: E402
 from g2v.train.vqvae import train_vqvae  # noqa: E402
+from g2v.engine.threads import choose_threads  # noqa: E402
 
 TIMED_STAGES = ("dae", "encode", "vqvae", "chunk")
 
@@ -88,14 +97,44 @@ def timed(fn) -> tuple[float, float]:
     return time.perf_counter() - w, time.process_time() - c
 
 
-def loop_speed(store: Path, overrides: list[str], epochs: int, repeat: int) -> None:
+def _spin() -> None:
+    while True:
+        pass
+
+
+def loop_speed(store: Path, overrides: list[str], epochs: int, repeat: int, scale: int = 1,
+               bare: bool = True, threads: str = "0", busy: int = 0) -> None:
     results = run_pipeline(store, overrides, "encode")
+    spinners = [multiprocessing.Process(target=_spin, daemon=True) for _ in range(busy)]
+    for b in spinners:
+        b.start()
+    try:
+        if threads == "auto":
+            time.sleep(0.5)  # the busy processes show in /proc/stat
+            n, rule = choose_threads("auto")
+            torch.set_num_threads(n)
+            print(f"runtime.threads auto chose {n} ({rule}); {busy} busy processes beside")
+        else:
+            if int(threads):
+                torch.set_num_threads(int(threads))
+            if busy:
+                print(f"{busy} busy processes beside")
+        _loops(store, overrides, epochs, repeat, scale, bare, results)
+    finally:
+        for b in spinners:
+            b.terminate()
+
+
+def _loops(store: Path, overrides: list[str], epochs: int, repeat: int, scale: int, bare: bool,
+           results: dict) -> None:
     plan = open_plan(ROOT / "params.yaml", overrides, store, until="encode")
     meta, z = read_vectors(plan.store.path("encode", plan.key("encode")) / "latents.parquet", "latent")
     config, p = vqvae_config(plan.params, z.shape[1])
     n = p["chunk_len"]
     train = clip_chunks(meta, z, "train", n, p["stride"])
     val = clip_chunks(meta, z, "val", n, p["stride"])
+    if scale > 1:
+        train = np.concatenate([train] * scale)
     upstream = ", ".join(f"{s} {r['status']}" for s, r in results.items())
     print(f"VQ-VAE loop: {len(train)} training / {len(val)} validation chunks of {n} x {z.shape[1]}, hidden "
           f"{config.hidden}, codebook {config.codebook_size} ({config.quantizer}), batch {p['batch_size']}, "
@@ -108,12 +147,19 @@ def loop_speed(store: Path, overrides: list[str], epochs: int, repeat: int) -> N
         w, c = timed(lambda: train_vqvae(train, val, config, epochs=epochs, batch_size=p["batch_size"],
                                          lr=p["lr"], patience=None, seed=p["seed"]))
         stage_s.append(w)
-        print(f"  run {i}: train_vqvae {chunks / w:7.1f} chunks/s ({w:.2f} s wall, {c:.2f} s CPU)", end="")
+        print(f"  run {i}: train_vqvae {chunks / w:7.1f} chunks/s ({w:.2f} s wall, {c:.2f} s CPU)",
+              end="" if bare else "\n", flush=True)
+        if not bare:
+            continue
         w, c = timed(lambda: bare_loop(train, config, epochs=epochs, batch_size=p["batch_size"], lr=p["lr"],
                                        seed=p["seed"]))
         bare_s.append(w)
         print(f"   bare loop {chunks / w:7.1f} chunks/s ({w:.2f} s wall, {c:.2f} s CPU)   "
               f"ratio {w / stage_s[-1]:.3f}")
+    if not bare:
+        s = statistics.median(stage_s)
+        print(f"median: train_vqvae {chunks / s:.1f} chunks/s, {s:.2f} s for {chunks} chunk presentations")
+        return
     s, b = statistics.median(stage_s), statistics.median(bare_s)
     # Each pair ran back to back, so its ratio is the least disturbed by the machine's load drifting.
     pair = statistics.median(bs / ss for bs, ss in zip(bare_s, stage_s))
@@ -138,19 +184,21 @@ def main() -> None:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
     ap.add_argument("--epochs", type=int, default=5, help="epochs per timed VQ-VAE run (default 5)")
     ap.add_argument("--repeat", type=int, default=3, help="timed pairs of runs (default 3)")
-    ap.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's own choice)")
+    ap.add_argument("--threads", default="0",
+                    help="torch threads: a number, or auto (as runtime.threads: auto); default torch's own")
+    ap.add_argument("--busy", type=int, default=0, help="busy processes beside the timed loops (default 0)")
+    ap.add_argument("--scale", type=int, default=1, help="repeat the training chunks K times (default 1)")
+    ap.add_argument("--skip-bare", action="store_true", help="time train_vqvae alone")
     ap.add_argument("--skip-loop", action="store_true")
     ap.add_argument("--skip-stages", action="store_true")
     args = ap.parse_args()
-    if args.threads:
-        torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory(prefix="g2v-bench-train-") as tmp:
         store = args.store or Path(tmp) / "artifacts"
         if not args.skip_stages:
             stage_times(store, args.overrides)
         if not args.skip_loop:
-            loop_speed(store, args.overrides, args.epochs, args.repeat)
-
+            loop_speed(store, args.overrides, args.epochs, args.repeat, args.scale, not args.skip_bare,
+                       args.threads, args.busy)
 
 if __name__ == "__main__":
     main()

@@ -151,6 +151,9 @@ RULES: dict[str, Rule] = {
     "evaluate.video_clip": Str(),
 
     "runtime.device": OneOf(Choice("cpu", "cuda", "auto"), Pattern(r"cuda:\d+", "cuda:N", "cuda:0")),
+    "runtime.threads": AutoOr(Int(min=1)),
+    "runtime.executor": Choice("local", "dask"),
+    "runtime.dask_address": OneOf(Choice(""), Pattern(r"(tcp|tls|inproc|ucx)://\S+", "tcp://host:port", "tcp://127.0.0.1:8786")),
     "runtime.progress": Bool(),
     "runtime.max_generate_seconds": Float(above=0),
 }

@@ -20,15 +20,19 @@ class Stage:
     # "module:function" returning the raw files the stage reads (hashed by content), or None; it is called
     # with the params and the stage's name.
     files: str | None = None
+    # "module:function" returning the stage's clip units (g2v/perclip.py) for `g2v status`, or None; it is
+    # called with the params, the stage's name, its raw files' hashes and the stages planned so far.
+    units: str | None = None
     tags: tuple[str, ...] = field(default=())
 
 
 STAGES: tuple[Stage, ...] = (
     Stage("ingest", (), ("data",), "g2v.stages.ingest",
           "read the corpus (or generate the demo corpus): clips, words, raw motion",
-          files="g2v.corpus:corpus_files"),
+          files="g2v.corpus:corpus_files", units="g2v.perclip:plan_units"),
     Stage("preprocess", ("ingest",), ("preprocess",), "g2v.stages.preprocess",
-          "15 joints as 3x3 matrices at the target fps, standardised; joint positions for metrics"),
+          "15 joints as 3x3 matrices at the target fps, standardised; joint positions for metrics",
+          units="g2v.perclip:plan_units"),
     Stage("dae", ("preprocess",), ("dae",), "g2v.stages.dae",
           "frame-level denoising autoencoder 135 -> 40"),
     Stage("encode", ("preprocess", "dae"), ("encode",), "g2v.stages.encode",

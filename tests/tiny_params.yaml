@@ -8,4 +8,4 @@ translator: {embedding: learned, hidden: 24, token_embed: 16, epochs: 3, batch_s
 baseline_bt: {embedding: "learned:16", hidden: 24, lr: 0.002, epochs: 3, batch_size: 64, patience: 2}
 fgd_extractor: {epochs: 2}
 evaluate: {video: false}
-runtime: {progress: false}
+runtime: {progress: false, threads: 1}

@@ -32,6 +32,7 @@ class StagePlan:
     code_files: dict[str, str]
     files: dict[str, str] = field(default_factory=dict)  # raw file -> content hash
     section_params: dict[str, Any] = field(default_factory=dict)  # nested, handed to the stage
+    units: list = field(default_factory=list)   # its clip units (g2v/perclip.py UnitSpec), where known
 
 
 @dataclass
@@ -102,7 +103,11 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
         inputs = {i: planned[i].key for i in s.inputs}
         raw = raw_files(s, params, hasher)
         key = _hash_json({"stage": s.name, "params": flat, "code": chash, "inputs": inputs, "files": raw})
-        planned[s.name] = StagePlan(s.name, key, inputs, flat, chash, files, raw, nested)
+        units = []
+        if s.units is not None:
+            mod, fn = s.units.split(":")
+            units = getattr(import_module(mod), fn)(params, s.name, raw, planned)
+        planned[s.name] = StagePlan(s.name, key, inputs, flat, chash, files, raw, nested, units)
     if store.is_marked():  # a folder that is not (yet) a store gets no .cache of ours
         hasher.save()
         codehash.save_import_cache(store.cache_dir / "imports.json")
@@ -168,9 +173,28 @@ def stale_reasons(plan: Plan, name: str) -> list[str]:
     return reasons or ["artifact missing for this key"]
 
 
+def pending_units(plan: Plan, name: str) -> list:
+    """The stage's clip units that a run would compute (not complete in the store)."""
+    from g2v.engine.units import unit_done
+    return [u for u in plan.stages[name].units if not unit_done(plan.store, u)]
+
+
+def unit_reasons(plan: Plan, name: str) -> list[str]:
+    units = plan.stages[name].units
+    if not units:
+        return []
+    todo = [u.clip for u in pending_units(plan, name)]
+    if not todo:
+        return [f"clips: all {len(units)} cached; only the merge runs"]
+    shown = ", ".join(todo[:10]) + (f" ... (+{len(todo) - 10})" if len(todo) > 10 else "")
+    return [f"clips to compute: {len(todo)} of {len(units)}: {shown}"]
+
+
 def status(plan: Plan) -> list[dict]:
     out = []
     for name, sp in plan.stages.items():
         reasons = stale_reasons(plan, name)
+        if reasons:
+            reasons += unit_reasons(plan, name)
         out.append({"stage": name, "up_to_date": not reasons, "key": sp.key, "reasons": reasons})
     return out

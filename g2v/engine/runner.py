@@ -21,6 +21,8 @@ from g2v.errors import StageError
 from g2v.engine.plan import Plan
 from g2v.engine.contents import describe_files
 from g2v.engine.store import now_iso, read_manifest
+from g2v.engine.threads import apply_threads, choose_threads
+from g2v.engine.units import run_units
 
 log = logging.getLogger("g2v")
 
@@ -34,10 +36,25 @@ class StageContext:
     inputs: dict[str, Path]
     out: Path
     runtime: dict[str, Any]
+    threads: int | None = None   # torch threads the stage runs with (runtime.threads), None without torch
     tables: list[tuple[str, list[dict]]] = field(default_factory=list)
     markdown: list[tuple[str, str]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     chosen: dict[str, dict[str, Any]] = field(default_factory=dict)
+    # Clip units (g2v/perclip.py): how the engine runs them, and which clips this run computed.
+    unit_runner: Callable | None = None
+    file_hashes: dict[str, str] = field(default_factory=dict)   # raw file -> sha256, as the plan hashed them
+    units_ran: list[str] = field(default_factory=list)
+    units_total: int = 0
+
+    def clip_units(self, specs: list) -> dict[str, Path]:
+        """Each clip unit's directory (clip -> path), computed unless complete in the store."""
+        if self.unit_runner is None:
+            raise RuntimeError(f"stage {self.stage}: no unit runner")
+        paths, ran = self.unit_runner(specs)
+        self.units_ran.extend(ran)
+        self.units_total += len(specs)
+        return paths
 
     def input(self, name: str) -> Path:
         try:
@@ -91,7 +108,9 @@ class StageResult:
 
 
 def execute(plan: Plan, name: str, force: bool = False,
-            on_context: Callable[[StageContext], None] | None = None) -> StageResult:
+            on_context: Callable[[StageContext], None] | None = None, slots: int = 1) -> StageResult:
+    """The stage's artifact, computed unless complete in the store. `slots`: how many stages run at once on
+    this machine (they share its cores: runtime.threads auto)."""
     store = plan.store
     sp = plan.stages[name]
     t0 = time.perf_counter()
@@ -115,13 +134,20 @@ def execute(plan: Plan, name: str, force: bool = False,
             stage=name, key=sp.key, params=sp.section_params,
             inputs={i: store.path(i, k) for i, k in sp.inputs.items()}, out=tmp,
             runtime=dict(plan.params.get("runtime", {})),
+            unit_runner=lambda specs: run_units(store, specs), file_hashes=dict(sp.files),
         )
         if on_context is not None:
             on_context(ctx)
         started = now_iso()
         t_run = time.perf_counter()
         try:
-            metrics = import_module(pipeline.stage(name).module).run(ctx) or {}
+            module = import_module(pipeline.stage(name).module)
+            threads_rule = None
+            if "torch" in sys.modules:  # the stages that compute with torch import it at module level
+                ctx.threads, threads_rule = choose_threads(ctx.runtime.get("threads", "auto"), slots)
+                apply_threads(ctx.threads)
+            t_run = time.perf_counter()
+            metrics = module.run(ctx) or {}
         except BaseException as e:
             shutil.rmtree(tmp, ignore_errors=True)
             if isinstance(e, Exception) and not isinstance(e, StageError):
@@ -142,6 +168,9 @@ def execute(plan: Plan, name: str, force: bool = False,
             "metrics": metrics,
             "warnings": ctx.warnings,
             "chosen": ctx.chosen,
+            **({"clip_units": {"total": ctx.units_total, "computed": ctx.units_ran}} if ctx.units_total else {}),
+            # How it ran, not what it computed: not part of the key.
+            "runtime": {"device": ctx.device, "threads": ctx.threads, "threads_rule": threads_rule},
             "tables": {n: rows for n, rows in ctx.tables},
             "files": describe_files(tmp),
         }

@@ -7,14 +7,15 @@ Writes: clips.parquet   clip, split, motion_file, motion_sha256, transcript_file
         words.parquet   clip, word, norm, start, end (seconds; one row per normalised word)
         motion/<clip>.parquet  one float64 column per BVH channel ("Joint.Channel"), the file's values
         skeletons.json  skeleton id -> joints (name, parent, offset, channels, end site)
+        units.json      clip -> the key of its ingest.clip unit (g2v/perclip.py), which did the clip's work
         demo_corpus/    only for the built-in demo corpus: the generated files (spec data.demo.spec)
         relation.json   only for a planted corpus (the built-in demo, or a folder holding a relation.json
                         written by g2v.demo): the planted relation, checked against the clips
 """
 from __future__ import annotations
 
-import hashlib
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -22,17 +23,20 @@ import pandas as pd
 
 from g2v.corpus import PLANTED_RELATION, ClipFiles, assign_splits, corpus_root, list_clips, patterns
 from g2v.errors import InputError, ParamError
-from g2v.motion.bvh import read_bvh
-from g2v.motion.table import skeleton_id, skeleton_to_dict, write_motion_table
-from g2v.text.transcripts import read_transcript, words_table
+from g2v.perclip import UNITS_FILE, corpus_specs
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+def _missing(ctx, data: dict, root: Path, c: ClipFiles) -> None:
+    _problem(ctx, data["missing_transcript"], str(c.motion), "no transcript for this clip "
+             f"(looked for {c.clip} under {', '.join(patterns(data, root)[1])})")
+
+
+def _link_or_copy(src: Path, dst: Path) -> None:
+    """The unit's file at the stage's path: a hard link where the file system has them (no second copy)."""
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copyfile(src, dst)
 
 
 def _problem(ctx, policy: str, what: str, message: str) -> None:
@@ -92,34 +96,40 @@ def run(ctx) -> dict:
         # Evaluate reads it from here for the built-in demo and a planted corpus folder alike.
         shutil.copyfile(root / PLANTED_RELATION, ctx.out / PLANTED_RELATION)
     splits = assign_splits([c.clip for c in clip_files], data["val"], data["test"])
+    for c in clip_files:  # before any clip is read, as before the clips were units
+        if c.transcript is None and data["missing_transcript"] == "error":
+            _missing(ctx, data, root, c)
 
+    # Each clip's parse is a unit of its own (g2v/perclip.py), cached by its files' content; this stage
+    # merges them. File hashes come from the plan where it has them (the demo corpus is hashed here).
+    hashes = {**ctx.file_hashes}
+    ingest_specs, _ = corpus_specs(data, None, root, hashes=hashes)
+    units = ctx.clip_units(ingest_specs)
     (ctx.out / "motion").mkdir()
     skeletons: dict[str, dict] = {}
     clip_rows, word_tables = [], []
-    for c in clip_files:
-        motion = read_bvh(c.motion)
-        sid = skeleton_id(motion.skeleton)
-        skeletons.setdefault(sid, skeleton_to_dict(motion.skeleton))
-        write_motion_table(ctx.out / "motion" / f"{c.clip}.parquet", motion)
-        words = pd.DataFrame(columns=["clip", "word", "norm", "start", "end"])
+    for c, spec in zip(clip_files, ingest_specs):
+        unit = units[c.clip]
+        info = json.loads((unit / "info.json").read_text())
+        skeletons.setdefault(info["skeleton"], info["skeleton_joints"])
+        _link_or_copy(unit / "motion.parquet", ctx.out / "motion" / f"{c.clip}.parquet")
+        words = pd.read_parquet(unit / "words.parquet")
         if c.transcript is None:
-            _problem(ctx, data["missing_transcript"], str(c.motion), "no transcript for this clip "
-                     f"(looked for {c.clip} under {', '.join(patterns(data, root)[1])})")
-        else:
-            words = words_table(c.clip, read_transcript(c.transcript, fmt))
-            if len(words) and float(words["end"].max()) > motion.duration + 1e-6:
-                _problem(ctx, data["transcript_overrun"], str(c.transcript),
-                         f"words run to {float(words['end'].max()):.3f} s but the motion "
-                         f"({c.motion.name}) lasts {motion.duration:.3f} s")
+            _missing(ctx, data, root, c)
+        elif info["words_end"] is not None and info["words_end"] > info["duration"] + 1e-6:
+            _problem(ctx, data["transcript_overrun"], str(c.transcript),
+                     f"words run to {info['words_end']:.3f} s but the motion "
+                     f"({c.motion.name}) lasts {info['duration']:.3f} s")
         word_tables.append(words)
         clip_rows.append({
             "clip": c.clip, "split": splits[c.clip],
-            "motion_file": str(c.motion.relative_to(root)), "motion_sha256": _sha256(c.motion),
+            "motion_file": str(c.motion.relative_to(root)), "motion_sha256": spec.args["motion_sha256"],
             "transcript_file": None if c.transcript is None else str(c.transcript.relative_to(root)),
-            "transcript_sha256": None if c.transcript is None else _sha256(c.transcript),
-            "fps": motion.fps, "frames": motion.n_frames, "duration": motion.duration,
-            "skeleton": sid, "n_words": len(words),
+            "transcript_sha256": spec.args["transcript_sha256"],
+            "fps": info["fps"], "frames": info["frames"], "duration": info["duration"],
+            "skeleton": info["skeleton"], "n_words": info["n_words"],
         })
+    (ctx.out / UNITS_FILE).write_text(json.dumps({s.clip: s.key for s in ingest_specs}, indent=1))
     clips = pd.DataFrame(clip_rows)
     clips.to_parquet(ctx.out / "clips.parquet", index=False)
     words = pd.concat([w for w in word_tables if len(w)], ignore_index=True) if any(len(w) for w in word_tables) \

@@ -15,66 +15,46 @@ Mirrored copies (preprocess.mirror) are added for training clips only, as clips 
 from __future__ import annotations
 
 import json
-import warnings
 
 import numpy as np
 import pandas as pd
 
-from g2v.motion.canonical import canonical_positions, features_from_rotations
-from g2v.motion.mirror import mirror_rotations
 from g2v.motion.posture import centre_clip
-from g2v.motion.resample import resample_rotations
-from g2v.motion.skeleton import CANONICAL_JOINTS, guess_joint_map, resolve_joint_map
 from g2v.motion.standardise import Standardiser
-from g2v.motion.table import read_motion_table, skeleton_from_dict
+from g2v.perclip import specs_from_ingest
 from g2v.tables import write_vectors
-
-
-def _joint_map_spec(p: dict, names: list[str], where: str):
-    spec = p["joint_map"]
-    if spec == "custom":
-        return dict(p["custom_joint_map"])
-    if spec == "auto":
-        return guess_joint_map(names, where)
-    return spec
 
 
 def run(ctx) -> dict:
     p = ctx.params["preprocess"]
     ing = ctx.input("ingest")
     clips = pd.read_parquet(ing / "clips.parquet")
-    skeletons = json.loads((ing / "skeletons.json").read_text())
     fps = float(p["fps"])
 
+    # Each clip's resampling, features and positions are a unit (g2v/perclip.py), keyed by its ingest unit's
+    # key and the per-clip params; this stage merges them: the standardiser, posture, tables.
+    specs = specs_from_ingest(ing, p)
+    units = ctx.clip_units(specs)
     rows, feats, pos, pos_rows, maps = [], [], [], [], {}
     for c in clips.itertuples(index=False):
-        skeleton = skeleton_from_dict(skeletons[c.skeleton])
-        motion = read_motion_table(ing / "motion" / f"{c.clip}.parquet", skeleton)
+        unit = units[c.clip]
+        info = json.loads((unit / "info.json").read_text())
         if c.skeleton not in maps:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                jm = resolve_joint_map(skeleton.names, _joint_map_spec(p, skeleton.names, c.motion_file),
-                                       c.motion_file)
-            for w in caught:
-                ctx.log(str(w.message))
-            maps[c.skeleton] = (jm, skeleton)
-        jm, _ = maps[c.skeleton]
-        # Only the canonical joints are converted (15 of Trinity's 69); missing ones come back as identity.
-        R = motion.rotations(list(jm.source))                                 # (F_src, 15, 3, 3)
-        R = resample_rotations(R, motion.fps, fps, method=p["resample"])       # (F, 15, 3, 3)
-        variants = [(c.clip, False, R)]
+            for message in info["log"]:
+                ctx.log(message)
+            maps[c.skeleton] = info
+        variants = [(c.clip, False, "")]
         if p["mirror"] and c.split == "train":
-            variants.append((f"{c.clip}~mirror", True, mirror_rotations(R, list(CANONICAL_JOINTS),
-                                                                        p["mirror_axis"])))
-        for name, mirrored, Rv in variants:
-            n = Rv.shape[0]
+            variants.append((f"{c.clip}~mirror", True, "mirror_"))
+        for name, mirrored, prefix in variants:
+            f = np.load(unit / f"{prefix}features.npy")
+            n = f.shape[0]
             meta = pd.DataFrame({"clip": name, "split": c.split, "mirrored": mirrored,
                                  "frame": np.arange(n, dtype=np.int32), "time": np.arange(n) / fps})
             rows.append({"clip": name, "split": c.split, "mirrored": mirrored, "skeleton": c.skeleton,
                          "frames": n, "duration": n / fps})
-            feats.append((meta, features_from_rotations(Rv)))
-            P, joints = canonical_positions(skeleton, jm, Rv)
-            pos.append(P.reshape(n, -1))
+            feats.append((meta, f))
+            pos.append(np.load(unit / f"{prefix}positions.npy"))
             pos_rows.append(meta)
 
     meta = pd.concat([m for m, _ in feats], ignore_index=True)
@@ -95,11 +75,10 @@ def run(ctx) -> dict:
                   np.concatenate(pos))
     pd.DataFrame(rows).to_parquet(ctx.out / "clips.parquet", index=False)
     std.save(ctx.out / "standardiser.npz")
-    first_map, first_skel = next(iter(maps.values()))
-    _, pos_joints = canonical_positions(first_skel, first_map, np.broadcast_to(np.eye(3), (1, 15, 3, 3)))
+    first = next(iter(maps.values()))
     (ctx.out / "joint_map.json").write_text(json.dumps({
-        "maps": {sid: {"name": jm.name, "source": list(jm.source), "missing": list(jm.missing)}
-                 for sid, (jm, _) in maps.items()},
-        "positions_joints": pos_joints}, indent=1))
+        "maps": {sid: info["joint_map"] for sid, info in maps.items()},
+        "positions_joints": first["positions_joints"]}, indent=1))
     return {"frames": int(len(meta)), "train_frames": int(train.sum()), "fps": fps,
-            "clips": len(rows), "joint_map": first_map.name, "missing_joints": list(first_map.missing)}
+            "clips": len(rows), "joint_map": first["joint_map"]["name"],
+            "missing_joints": list(first["joint_map"]["missing"])}
