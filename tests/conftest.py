@@ -20,6 +20,18 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
+def pytest_collection_modifyitems(config, items):
+    """Tests marked slow (a Dask cluster, a Prefect server and worker: minutes) run with G2V_SLOW=1 or
+    `-m slow`; the default suite skips them."""
+    marks = config.getoption("-m") or ""
+    if os.environ.get("G2V_SLOW") == "1" or ("slow" in marks and "not slow" not in marks):
+        return
+    skip = pytest.mark.skip(reason="slow: run with G2V_SLOW=1 (or -m slow)")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def one_torch_thread():
     """Tiny models on a shared 2-core machine: a second intra-op thread only adds contention."""

@@ -138,7 +138,7 @@ def execute(plan: Plan, name: str, force: bool = False,
         )
         if on_context is not None:
             on_context(ctx)
-        started = now_iso()
+        started, started_unix = now_iso(), time.time()
         t_run = time.perf_counter()
         try:
             module = import_module(pipeline.stage(name).module)
@@ -165,6 +165,8 @@ def execute(plan: Plan, name: str, force: bool = False,
             "started": started,
             "finished": now_iso(),
             "duration_s": round(duration, 3),
+            # To the millisecond: when stages on a cluster overlapped.
+            "started_unix": round(started_unix, 3), "finished_unix": round(time.time(), 3),
             "metrics": metrics,
             "warnings": ctx.warnings,
             "chosen": ctx.chosen,
