@@ -6,7 +6,11 @@ The features path (b) calls what the preprocess stage calls, in its order and wi
 read_bvh, the joint map's rotations, resample_rotations to 20 fps, features_from_rotations, Standardiser
 fit and apply. (The stage reads the values from ingest's Parquet table rather than the BVH itself.)
 
-    python bench/ingest.py [--dir bench/.cache] [--repeat 3]
+    python bench/ingest.py [--dir bench/.cache] [--repeat 3] [--skip-functions]
+
+Then the stages themselves, what users wait for: the same file as a one-clip corpus (Trinity layout, no
+transcript), ingest and preprocess run into a fresh store with params.yaml's defaults, each stage's duration
+from its manifest (duration_s, as `g2v show` reports it) and the clip units' inside them, in MB/s of BVH.
 
 Prints seconds (wall, best of --repeat), CPU seconds, MB/s of file bytes and peak RSS (absolute and above
 the interpreter's RSS after imports), and the ratio to np.loadtxt on the same MOTION block; then
@@ -194,10 +198,61 @@ def run_fresh(kind: str, path: Path) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def stage_times(path: Path, repeat: int) -> None:
+    """ingest + preprocess on a one-clip corpus of `path`, by their manifests' durations; best of `repeat`."""
+    import shutil
+    import tempfile
+
+    from g2v.engine.runner import run_stages
+    from g2v.engine.session import open_plan
+    from g2v.engine.store import read_manifest
+
+    # The modules the stages use are imported first, as the function timings above have them (scipy.signal
+    # alone takes seconds to import on a loaded machine; a user pays it once per process, not per MB).
+    import g2v.motion.canonical  # noqa: F401
+    import g2v.motion.resample  # noqa: F401
+    import g2v.perclip  # noqa: F401
+    import g2v.stages.ingest  # noqa: F401
+    import g2v.stages.preprocess  # noqa: F401
+    mb = path.stat().st_size / 1e6
+    best = None
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory(prefix="g2v-bench-ingest-") as tmp:
+            corpus = Path(tmp) / "corpus"
+            (corpus / "Motion").mkdir(parents=True)
+            (corpus / "Transcripts").mkdir()
+            os.link(path, corpus / "Motion" / "Recording_001.bvh") if path.stat().st_dev == Path(tmp).stat().st_dev \
+                else shutil.copyfile(path, corpus / "Motion" / "Recording_001.bvh")
+            plan = open_plan(REPO / "params.yaml", [f"data.corpus={corpus}", "data.layout=trinity", "data.val=0",
+                                                   "data.test=0", "data.missing_transcript=warn",
+                                                   "runtime.progress=false"], Path(tmp) / "artifacts",
+                             until="preprocess")
+            t = time.perf_counter()
+            run_stages(plan)
+            wall = time.perf_counter() - t
+            m = {s: read_manifest(plan.store.path(s, plan.key(s))) for s in ("ingest", "preprocess")}
+            units = {}
+            for kind in ("ingest.clip", "preprocess.clip"):
+                for art in (plan.store.root / kind).iterdir():
+                    if not art.name.startswith("."):
+                        units[kind] = read_manifest(art)["duration_s"]
+            run = {"ingest": m["ingest"]["duration_s"], "preprocess": m["preprocess"]["duration_s"],
+                   "units": units, "wall": wall}
+            if best is None or run["ingest"] + run["preprocess"] < best["ingest"] + best["preprocess"]:
+                best = run
+    total = best["ingest"] + best["preprocess"]
+    print(f"stages (manifest durations, best of {repeat}): ingest {best['ingest']:.2f} s "
+          f"(its clip unit {best['units'].get('ingest.clip', 0):.2f} s), preprocess {best['preprocess']:.2f} s "
+          f"(its clip unit {best['units'].get('preprocess.clip', 0):.2f} s): {mb / total:.0f} MB/s "
+          f"(goal >= 150); run_stages wall {best['wall']:.2f} s with the plan's hashing; "
+          f"load average {os.getloadavg()[0]:.1f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dir", type=Path, default=Path(__file__).resolve().parent / ".cache")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--skip-functions", action="store_true", help="time the stages only")
     ap.add_argument("--measure", help=argparse.SUPPRESS)
     ap.add_argument("--file", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -208,6 +263,9 @@ def main() -> None:
     mb = path.stat().st_size / 1e6
     print(f"file: {path.name}, {mb:.1f} MB, {N_FRAMES} frames x 69 joints; best of {args.repeat}, "
           f"each run in a fresh process; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    if args.skip_functions:
+        stage_times(path, args.repeat)
+        return
     best: dict[str, dict] = {}
     for kind in ("parse", "features", "loadtxt"):
         runs = [run_fresh(kind, path) for _ in range(args.repeat)]
@@ -228,6 +286,7 @@ def main() -> None:
     print(f"project_to_so3, 12012 x 15 matrices: {proj['project']['wall_s']:.3f} s wall "
           f"({proj['project']['cpu_s']:.3f} s cpu); SVD {proj['project_svd']['wall_s']:.3f} s "
           f"({proj['project_svd']['cpu_s']:.3f} s cpu)")
+    stage_times(path, args.repeat)
     print(f"load average after: {os.getloadavg()[0]:.1f}")
 
 

@@ -29,7 +29,8 @@ def write_vectors(path: Path, meta: pd.DataFrame, column: str, x: np.ndarray,
     table = pa.Table.from_pandas(meta.reset_index(drop=True), preserve_index=False)
     for name, v in columns.items():
         table = table.append_column(name, vector_array(v))
-    pq.write_table(table, path, compression="zstd")
+    # Dictionary pages only for the metadata columns (clip, split: few values); float vectors never repeat.
+    pq.write_table(table, path, compression="zstd", use_dictionary=list(meta.columns))
 
 
 def read_vectors(path: Path, column: str, filters=None) -> tuple[pd.DataFrame, np.ndarray]:

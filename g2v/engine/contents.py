@@ -45,13 +45,23 @@ def load_manifest(art: Path) -> tuple[dict | None, str | None]:
     return data, None
 
 
-def describe_files(art: Path) -> list[dict]:
-    """Every file of an artifact with its size and sha256, and the row count of each Parquet table."""
+def describe_files(art: Path, linked: dict[str, dict] | None = None) -> list[dict]:
+    """Every file of an artifact with its size and sha256, and the row count of each Parquet table.
+
+    `linked`: relative path -> the entry of a file this one is a hard link of (with its "ino" and "dev"),
+    from a manifest whose files were just checked; such a file's hash is taken from it, not read again."""
     files = []
+    linked = linked or {}
     for p in sorted(art.rglob("*")):
         if not p.is_file() or p.name == MANIFEST:
             continue
-        entry = {"path": p.relative_to(art).as_posix(), "size": p.stat().st_size, HASH: file_digest(p)}
+        rel = p.relative_to(art).as_posix()
+        st = p.stat()
+        known = linked.get(rel)
+        if known is not None and (known["ino"], known["dev"], known["size"]) == (st.st_ino, st.st_dev, st.st_size):
+            files.append({k: known[k] for k in ("size", HASH, "rows") if k in known} | {"path": rel})
+            continue
+        entry = {"path": rel, "size": st.st_size, HASH: file_digest(p)}
         if p.suffix == ".parquet":
             import pyarrow.parquet as pq
             entry["rows"] = pq.ParquetFile(p).metadata.num_rows

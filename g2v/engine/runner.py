@@ -44,6 +44,8 @@ class StageContext:
     # Clip units (g2v/perclip.py): how the engine runs them, and which clips this run computed.
     unit_runner: Callable | None = None
     file_hashes: dict[str, str] = field(default_factory=dict)   # raw file -> sha256, as the plan hashed them
+    # Output file -> the manifest entry (and inode) of the checked file it is a hard link of: not re-hashed.
+    linked: dict[str, dict] = field(default_factory=dict)
     units_ran: list[str] = field(default_factory=list)
     units_total: int = 0
 
@@ -174,7 +176,7 @@ def execute(plan: Plan, name: str, force: bool = False,
             # How it ran, not what it computed: not part of the key.
             "runtime": {"device": ctx.device, "threads": ctx.threads, "threads_rule": threads_rule},
             "tables": {n: rows for n, rows in ctx.tables},
-            "files": describe_files(tmp),
+            "files": describe_files(tmp, ctx.linked),
         }
         final = store.commit(name, sp.key, tmp, manifest)
     return StageResult(name, sp.key, "ran", time.perf_counter() - t0, final, ctx.tables, ctx.markdown)

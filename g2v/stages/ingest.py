@@ -31,12 +31,19 @@ def _missing(ctx, data: dict, root: Path, c: ClipFiles) -> None:
              f"(looked for {c.clip} under {', '.join(patterns(data, root)[1])})")
 
 
-def _link_or_copy(src: Path, dst: Path) -> None:
-    """The unit's file at the stage's path: a hard link where the file system has them (no second copy)."""
+def _link_or_copy(ctx, unit: Path, name: str, rel: str) -> None:
+    """The unit's file at the stage's path `rel`: a hard link where the file system has them (no second copy,
+    and its hash is the unit manifest's, checked when the unit was found), else a copy."""
+    dst = ctx.out / rel
     try:
-        os.link(src, dst)
+        os.link(unit / name, dst)
     except OSError:
-        shutil.copyfile(src, dst)
+        shutil.copyfile(unit / name, dst)
+        return
+    st = dst.stat()
+    entry = next((f for f in json.loads((unit / "manifest.json").read_text())["files"] if f["path"] == name), None)
+    if entry is not None:
+        ctx.linked[rel] = {**entry, "ino": st.st_ino, "dev": st.st_dev}
 
 
 def _problem(ctx, policy: str, what: str, message: str) -> None:
@@ -112,7 +119,7 @@ def run(ctx) -> dict:
         unit = units[c.clip]
         info = json.loads((unit / "info.json").read_text())
         skeletons.setdefault(info["skeleton"], info["skeleton_joints"])
-        _link_or_copy(unit / "motion.parquet", ctx.out / "motion" / f"{c.clip}.parquet")
+        _link_or_copy(ctx, unit, "motion.parquet", f"motion/{c.clip}.parquet")
         words = pd.read_parquet(unit / "words.parquet")
         if c.transcript is None:
             _missing(ctx, data, root, c)
