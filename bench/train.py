@@ -41,7 +41,8 @@ from g2v.engine.runner import run_stages  # noqa: E402
 from g2v.engine.session import open_plan  # noqa: E402
 from g2v.engine.store import read_manifest  # noqa: E402
 from g2v.models.vqvae import VQVAE, VQVAEConfig  # noqa: E402
-from g2v.stages.vqvae import clip_chunks  # noqa: E402
+from g2v import sizing  # noqa: E402
+from g2v.stages.vqvae import clip_chunks, training_chunk_count  # noqa: E402
 from g2v.tables import read_vectors  # noqa: E402
 from g2v.train.common import iterate_minibatches, seed_everything  # noqa: E402
 from g2v.train.vqvae import train_vqvae  # noqa: E402
@@ -66,8 +67,21 @@ def run_pipeline(store: Path, overrides: list[str], until: str) -> dict[str, dic
     return out
 
 
-def vqvae_config(plan_params: dict, input_dim: int) -> tuple[VQVAEConfig, dict]:
-    p = plan_params["vqvae"]
+def resolve_sizes(p: dict, meta, z: np.ndarray) -> dict:
+    """The vqvae section with every `auto` size replaced by what the stage's rule (g2v/sizing.py) picks."""
+    p = dict(p)
+    n = p["chunk_len"]
+    N = training_chunk_count(meta, n)
+    if p["stride"] == sizing.AUTO:
+        p["stride"] = sizing.chunk_stride(N, n, "vqvae")[0]
+    if p["codebook_size"] == sizing.AUTO:
+        p["codebook_size"] = sizing.codebook_size(N)[0]
+    if p["batch_size"] == sizing.AUTO:
+        p["batch_size"] = sizing.batch_size(len(clip_chunks(meta, z, "train", n, p["stride"])), 16, 128)[0]
+    return p
+
+
+def vqvae_config(p: dict, input_dim: int) -> tuple[VQVAEConfig, dict]:
     config = VQVAEConfig(input_dim=input_dim, chunk_len=p["chunk_len"], hidden=p["hidden"],
                          latent_dim=p["latent_dim"], codebook_size=p["codebook_size"], quantizer=p["quantizer"],
                          beta=p["beta"], kl_weight=p["kl_weight"], reseed_dead_codes=p["reseed_dead_codes"])
@@ -129,7 +143,7 @@ def _loops(store: Path, overrides: list[str], epochs: int, repeat: int, scale: i
            results: dict) -> None:
     plan = open_plan(ROOT / "params.yaml", overrides, store, until="encode")
     meta, z = read_vectors(plan.store.path("encode", plan.key("encode")) / "latents.parquet", "latent")
-    config, p = vqvae_config(plan.params, z.shape[1])
+    config, p = vqvae_config(resolve_sizes(plan.params["vqvae"], meta, z), z.shape[1])
     n = p["chunk_len"]
     train = clip_chunks(meta, z, "train", n, p["stride"])
     val = clip_chunks(meta, z, "val", n, p["stride"])
