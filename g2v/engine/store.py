@@ -74,6 +74,10 @@ class Store:
             raise NotAStoreError(f"--store {self.root} is a file, not a folder")
         if not self.root.exists() or self.is_marked() or not any(self.root.iterdir()) or self._old_store():
             return
+        # Another process may have created the store between the checks above: it makes the folder, then
+        # the marker, before anything else, so a folder found non-empty has its marker by now if it is a store.
+        if self.is_marked():
+            return
         raise NotAStoreError(
             f"{self.root} is not a g2v artifact store: the folder is not empty and has no {MARKER} marker "
             f"(a store writes one when it is created). g2v does not run, report on or collect a folder it "
