@@ -14,31 +14,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import tempfile
-import warnings
 from pathlib import Path
 
 import numpy as np
 
-from g2v.demo.corpus import generate_demo_corpus, relation_of
+from g2v.demo.corpus import generate_demo_corpus, read_back_rotations, relation_of
 from g2v.demo.relation import Templates, onset_ratios, planted_rate
 from g2v.demo.spec import LAYOUTS
 from g2v.demo.specs import get_spec
-from g2v.motion.bvh import read_bvh
-from g2v.motion.resample import resample_rotations
-from g2v.motion.skeleton import MissingJointWarning, guess_joint_map, resolve_joint_map, select_rotations
 from g2v.text.transcripts import read_transcript
-
-
-def read_back(root: Path, fps: float) -> dict[str, np.ndarray]:
-    out = {}
-    for path in sorted(root.rglob("*.bvh")):
-        motion = read_bvh(path)
-        names = motion.skeleton.names
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", MissingJointWarning)  # the twh map has no Neck1, as it says
-            joint_map = resolve_joint_map(names, guess_joint_map(names, path), path)
-        out[path.stem] = resample_rotations(select_rotations(motion.rotations(), names, joint_map), motion.fps, fps)
-    return out
 
 
 def _best(ratios: dict[str, float]) -> tuple[float, str]:
@@ -67,7 +51,7 @@ def main() -> None:
             root = Path(tmp)
             relation = generate_demo_corpus(root, spec=spec, n_clips=args.clips, clip_seconds=args.seconds,
                                             seed=seed)
-            truth = read_back(root, fps)
+            truth = read_back_rotations(root, fps)
             _, text_dir, suffix = LAYOUTS[spec.layout]
             tables = {clip: read_transcript(root / text_dir / f"{clip}{suffix}") for clip in truth}
         templates = Templates.from_relation(relation)

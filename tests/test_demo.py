@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.ndimage import median_filter
 
-from g2v.demo.corpus import clip_names, generate_demo_corpus, relation_of
+from g2v.demo.corpus import clip_names, generate_demo_corpus, read_back_rotations, relation_of
 from g2v.demo.gestures import gesture_offsets
 from g2v.demo.relation import (ACCEPT_RATIO, Templates, check_relation, classify_onsets, gesture_templates,
                                onset_ratios, planted_rate)
@@ -19,9 +19,7 @@ from g2v.demo.spec import LAYOUTS, MAX_MIDDLE_DEGREES
 from g2v.demo.specs import SPECS, get_spec
 from g2v.errors import ParamError
 from g2v.motion.bvh import read_bvh
-from g2v.motion.resample import resample_rotations
-from g2v.motion.skeleton import (CANONICAL_JOINTS, MissingJointWarning, guess_joint_map, resolve_joint_map,
-                                 select_rotations)
+from g2v.motion.skeleton import CANONICAL_JOINTS, guess_joint_map, resolve_joint_map
 from g2v.text.normalise import normalise_word
 from g2v.text.transcripts import read_transcript
 
@@ -44,16 +42,7 @@ class Corpus:
 
 def _read_back(root: Path, relation: dict, fps: float = FPS) -> dict[str, np.ndarray]:
     """The 15 canonical joints at `fps`, read back from the written BVH files as preprocess does."""
-    rotations = {}
-    for path in sorted(root.rglob("*.bvh")):
-        motion = read_bvh(path)
-        names = motion.skeleton.names
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", MissingJointWarning)  # the twh map has no Neck1, as it says
-            joint_map = resolve_joint_map(names, guess_joint_map(names, path), path)
-        R15 = select_rotations(motion.rotations(), names, joint_map)
-        rotations[path.stem] = resample_rotations(R15, motion.fps, fps)
-    return rotations
+    return read_back_rotations(root, fps)
 
 
 @pytest.fixture(scope="module", params=sorted(SPECS))

@@ -184,3 +184,23 @@ def generate_demo_corpus(out_dir: Path, *, spec: str | CorpusSpec = "trinity", n
     relation = relation_of(spec, fps, events, spontaneous)
     _write_text(out_dir / "relation.json", json.dumps(relation, indent=2) + "\n")
     return relation
+
+
+def read_back_rotations(root: Path, fps: float) -> dict[str, np.ndarray]:
+    """clip -> the 15 canonical joints' rotations (F, 15, 3, 3) at `fps`, read back from every BVH file under
+    `root` through the joint map the skeleton's names call for and resampled, as preprocess reads them."""
+    import warnings
+
+    from g2v.motion.bvh import read_bvh
+    from g2v.motion.resample import resample_rotations
+    from g2v.motion.skeleton import MissingJointWarning, guess_joint_map, resolve_joint_map, select_rotations
+
+    out = {}
+    for path in sorted(Path(root).rglob("*.bvh")):
+        motion = read_bvh(path)
+        names = motion.skeleton.names
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MissingJointWarning)  # the twh map has no Neck1, as it says
+            joint_map = resolve_joint_map(names, guess_joint_map(names, path), path)
+        out[path.stem] = resample_rotations(select_rotations(motion.rotations(), names, joint_map), motion.fps, fps)
+    return out
