@@ -93,25 +93,39 @@ def prefect_env(tmp_path_factory):
     proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1",
                              "--port", str(port)], env=env, stdout=log, stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}/api"
-    deadline = time.time() + 120
+    if not wait_for_health(url + "/health", 120, proc):
+        proc.kill()
+        pytest.fail("Prefect server did not start: " + (home / "server.log").read_text()[-2000:])
+    yield dict(env, PREFECT_API_URL=url)
+    stop_processes([proc], 20)
+    log.close()
+
+
+def wait_for_health(url: str, seconds: float, proc: subprocess.Popen | None = None, poll: float = 0.5) -> bool:
+    """Whether `url` answered 200 within `seconds` (False at once if `proc`, the server, has exited)."""
+    deadline = time.time() + seconds
     while True:
         try:
-            with urllib.request.urlopen(url + "/health", timeout=2) as r:
+            with urllib.request.urlopen(url, timeout=2) as r:
                 if r.status == 200:
-                    break
+                    return True
         except OSError:
             pass
-        if proc.poll() is not None or time.time() > deadline:
-            proc.kill()
-            pytest.fail("Prefect server did not start: " + (home / "server.log").read_text()[-2000:])
-        time.sleep(0.5)
-    yield dict(env, PREFECT_API_URL=url)
-    proc.terminate()
-    try:
-        proc.wait(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-    log.close()
+        if (proc is not None and proc.poll() is not None) or time.time() > deadline:
+            return False
+        time.sleep(poll)
+
+
+def stop_processes(procs: list[subprocess.Popen], timeout: float) -> None:
+    """Terminate the servers started for a test, the last started first; kill any that will not stop."""
+    for p in reversed(procs):
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
 
 
 def g2v(*args: str, env=None, cwd=None, timeout=600) -> subprocess.CompletedProcess:

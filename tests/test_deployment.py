@@ -7,13 +7,11 @@ import os
 import shutil
 import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, TINY, _free_port
+from conftest import ROOT, TINY, _free_port, stop_processes, wait_for_health
 from g2v.engine.session import open_plan
 
 pytestmark = pytest.mark.slow
@@ -41,16 +39,7 @@ def test_deployment_runs_the_pipeline(tmp_path):
         procs.append(subprocess.Popen([PREFECT, "server", "start", "--host", "127.0.0.1", "--port", str(port)],
                                       env=env, cwd=ROOT, stdout=open(home / "server.log", "w"),
                                       stderr=subprocess.STDOUT))
-        deadline = time.time() + 180
-        while True:
-            try:
-                with urllib.request.urlopen(api + "/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            assert time.time() < deadline, (home / "server.log").read_text()[-3000:]
-            time.sleep(1)
+        assert wait_for_health(api + "/health", 180, poll=1), (home / "server.log").read_text()[-3000:]
         _prefect("work-pool", "create", "local", "--type", "process", env=env)
         _prefect("deploy", "--name", "full-pipeline", env=env)
         procs.append(subprocess.Popen([PREFECT, "worker", "start", "--pool", "local"], env=env, cwd=ROOT,
@@ -66,10 +55,4 @@ def test_deployment_runs_the_pipeline(tmp_path):
         for name in plan.order:
             assert plan.store.is_complete(name, plan.key(name)), name
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_processes(procs, 30)
