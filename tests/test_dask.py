@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, TINY, _free_port, g2v
+from conftest import ROOT, TINY, _free_port, g2v, stop_processes
 from g2v import pipeline
 from g2v.engine.session import open_plan
 from g2v.engine.store import read_manifest
@@ -55,14 +55,7 @@ def cluster(tmp_path_factory, prefect_env):
             raise RuntimeError("the Dask cluster did not start: " + (logs / "scheduler.log").read_text()[-2000:])
         time.sleep(1)
     yield {"address": address, "workers": procs[1:], "env": env}
-    for p in reversed(procs):
-        if p.poll() is None:
-            p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            p.kill()
+    stop_processes(procs, 20)
 
 
 def _dask_args(cluster) -> list[str]:
@@ -96,7 +89,9 @@ def test_cluster_run_equals_in_process_and_overlaps(cluster, built_store, tmp_pa
 
 
 def test_a_killed_worker_leaves_no_artifact_and_the_rerun_finishes(cluster, tmp_path):
-    slow = ["--set", "dae.epochs=60", "--set", "dae.patience=60", "--set", "dae.batch_size=16"]
+    # Long enough that the stage is still training a second after it was seen starting, even on an idle
+    # machine (60 epochs finished within that second there).
+    slow = ["--set", "dae.epochs=400", "--set", "dae.patience=400", "--set", "dae.batch_size=16"]
     store = tmp_path / "artifacts"
     args = [sys.executable, "-m", "g2v.cli", "run", "full-pipeline", "--params", str(TINY), *slow,
             "--until", "dae", "--store", str(store), *_dask_args(cluster)]
