@@ -1,7 +1,7 @@
 """translator: the seq2seq model from the words of a window to its gesture tokens (paper, section III.D).
 
-Reads:  chunk (windows.parquet, tokens.json: codebook size and chunk length); params `translator` (+ the
-        word-vector file for `fasttext:PATH`, by content).
+Reads:  chunk (windows.parquet, tokens.json: codebook size and chunk length, token_distances.npy for soft
+        targets); params `translator` (+ the word-vector file for `fasttext:PATH`, by content).
 Writes: model.pt       {"config", "state_dict"} of g2v.models.translator.Translator
         vocab.json     the word vocabulary (built on the training windows)
         curve.parquet  epoch, train_loss, val_loss, val_token_acc, val_bleu4
