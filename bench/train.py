@@ -44,7 +44,8 @@ from g2v.models.vqvae import VQVAE, VQVAEConfig  # noqa: E402
 from g2v import sizing  # noqa: E402
 from g2v.stages.vqvae import clip_chunks, training_chunk_count  # noqa: E402
 from g2v.tables import read_vectors  # noqa: E402
-from g2v.train.common import iterate_minibatches, seed_everything  # noqa: E402
+from g2v.models.batches import iterate_minibatches  # noqa: E402
+from g2v.train.common import seed_everything  # noqa: E402
 from g2v.train.vqvae import train_vqvae  # noqa: E402
 from g2v.engine.threads import choose_threads  # noqa: E402
 

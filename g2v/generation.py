@@ -14,7 +14,9 @@ import numpy as np
 import pandas as pd
 import torch
 
+from g2v.models.checkpoint import load_model
 from g2v.models.latents import decode_frames, load_frame_codec
+from g2v.models.translation import translate_clip
 from g2v.models.translator import Translator, TranslatorConfig
 from g2v.models.vqvae import VQVAE, VQVAEConfig
 from g2v.motion.canonical import rotations_from_features
@@ -23,8 +25,6 @@ from g2v.motion.smooth import smooth_rotations
 from g2v.motion.standardise import Standardiser
 from g2v.tables import read_vectors
 from g2v.text.vocab import Vocab
-from g2v.train.common import load_model
-from g2v.train.translator import translate_clip
 
 
 @dataclass

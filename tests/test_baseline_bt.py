@@ -17,7 +17,7 @@ from g2v.systems import load_corpus_context, read_system
 from g2v.tables import read_vectors
 from g2v.text.timing import ClipWords
 from g2v.text.vocab import Vocab
-from g2v.train.common import load_model
+from g2v.models.checkpoint import load_model
 
 PARAMS = {"window": 30, "seed_frames": 10, "stride": 20, "hidden": 8, "encoder_layers": 1, "decoder_layers": 1,
           "dropout": 0.1, "finetune_embeddings": True, "l1_weight": 5.0, "continuity_weight": 0.1,

@@ -14,7 +14,8 @@ import torch
 
 from g2v.models.bt import BT, BTConfig
 from g2v.text.vocab import Vocab
-from g2v.train.bt import BTSample, bt_loss, bt_samples, generate_bt, train_bt
+from g2v.models.bt import generate_bt
+from g2v.train.bt import BTSample, bt_loss, bt_samples, train_bt
 
 P = 6
 FILLER = [f"w{i}" for i in range(10)]

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from g2v.models.dae import DAE, DAEConfig
-from g2v.train.common import load_model, save_model
+from g2v.models.checkpoint import load_model, save_model
 from g2v.train.dae import train_dae
 
 

@@ -212,8 +212,9 @@ def test_real_corpus_without_relation_and_finer_bins(faked, tmp_path):
 
 def test_fgd_extractor_artifact(built_store):
     d = _latest(built_store, "fgd_extractor")
-    from g2v.train.fgd import load_fgd_extractor
-    model = load_fgd_extractor(d / "model.pt")
+    from g2v.models.checkpoint import load_model
+    from g2v.models.fgd import FGDExtractor, FGDExtractorConfig
+    model = load_model(d / "model.pt", FGDExtractor, FGDExtractorConfig)
     manifest = json.loads((d / "manifest.json").read_text())
     curve = pd.read_parquet(d / "curve.parquet")
     params = load_params(TINY)["fgd_extractor"]

@@ -10,8 +10,9 @@ import torch
 
 from g2v.metrics.fgd import fgd
 from g2v.models.fgd import FGDExtractor, FGDExtractorConfig
-from g2v.train.fgd import (extract_features, load_fgd_extractor, make_windows,
-                           save_fgd_extractor, train_fgd_extractor, window_statistics)
+from g2v.models.checkpoint import load_model, save_model
+from g2v.models.fgd import extract_features, make_windows
+from g2v.train.fgd import train_fgd_extractor, window_statistics
 
 FPS, J, WINDOW = 20.0, 5, 30
 
@@ -120,11 +121,11 @@ def test_training_is_deterministic(data):
 def test_save_load_roundtrip(trained, data, tmp_path):
     model = trained[0]
     path = tmp_path / "fgd.pt"
-    save_fgd_extractor(path, model)
+    save_model(path, model, model.config)
     payload = torch.load(path, weights_only=True)
     assert payload["config"] == {"n_joints": J, "window": WINDOW, "feature_dim": 32,
                                  "batch_norm": True, "negative_slope": 0.2}
-    loaded = load_fgd_extractor(path)
+    loaded = load_model(path, FGDExtractor, FGDExtractorConfig)
     a = extract_features(model, data["slow"][:2], stride=10)
     b = extract_features(loaded, data["slow"][:2], stride=10)
     assert np.array_equal(a, b)

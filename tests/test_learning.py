@@ -217,7 +217,7 @@ def test_baseline_bt_is_trained(store):
 
 def _keyword_windows(n: int, seed: int) -> list:
     """Windows of 6 one-second chunks: a chunk holding "alpha" has token 1, any other a random token 2..5."""
-    from g2v.train.translator import TranslatorWindow
+    from g2v.models.translation import TranslatorWindow
 
     rng = np.random.default_rng(seed)
     out = []

@@ -31,7 +31,7 @@ from g2v.serve.motion import MotionService
 from g2v.serve.schemas import Motion
 from g2v.serve.server import ServeOptions, load_service, names_a_run
 from g2v.serve.tokens import TokenJob, n_windows
-from g2v.train.translator import translate_clip
+from g2v.models.translation import translate_clip
 
 TINY = Path(__file__).resolve().parent / "tiny_params.yaml"
 ROOT = Path(__file__).resolve().parents[1]

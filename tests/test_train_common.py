@@ -9,8 +9,9 @@ import pytest
 import torch
 from torch import nn
 
-from g2v.train.common import (EarlyStopping, iterate_minibatches, load_model, progress,
-                              resolve_device, save_model, seed_everything, state_dict_to_cpu)
+from g2v.models.batches import iterate_minibatches
+from g2v.models.checkpoint import load_model, save_model, state_dict_to_cpu
+from g2v.train.common import EarlyStopping, progress, resolve_device, seed_everything
 
 
 @dataclass

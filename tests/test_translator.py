@@ -16,9 +16,9 @@ from g2v.errors import InputError
 from g2v.models.translator import (GenerationContext, Translator, TranslatorConfig,
                                    choose_tokens)
 from g2v.text.vocab import PAD, UNK, Vocab
-from g2v.train.common import load_model, save_model
-from g2v.train.translator import (TranslatorWindow, encode_windows, train_translator,
-                                  translate_clip, translate_windows)
+from g2v.models.checkpoint import load_model, save_model
+from g2v.models.translation import TranslatorWindow, encode_windows, translate_clip, translate_windows
+from g2v.train.translator import train_translator
 from conftest import SHARED_DATA
 
 FILLER = [f"w{i}" for i in range(20)]

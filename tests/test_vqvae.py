@@ -9,8 +9,9 @@ import torch
 from scipy.stats import multivariate_normal
 
 from g2v.models.vqvae import VQVAE, VQVAEConfig, squared_distances
-from g2v.train.common import load_model, save_model
-from g2v.train.vqvae import make_chunks, token_perplexity, tokenize, train_vqvae
+from g2v.models.checkpoint import load_model, save_model
+from g2v.models.vqvae import tokenize
+from g2v.train.vqvae import make_chunks, token_perplexity, train_vqvae
 
 N_FRAMES, DIM, N_CLUSTERS = 8, 6, 4
 

@@ -17,13 +17,17 @@ in g2v.train.bt.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import torch
 from torch import nn
 
 from g2v.models.translator import AdditiveAttention, WordEncoder
+from g2v.text.timing import ClipWords
+from g2v.text.vocab import PAD, Vocab
 
 CONTINUITY_MODES = ("velocity", "smoothness")
 
@@ -109,3 +113,62 @@ class BT(nn.Module):
             out, hidden = self.gru(x[:, None, :], hidden)  # (B, 1, H)
             frames.append(self.head(torch.cat([out[:, 0], context], dim=-1)))  # (B, P)
         return torch.stack(frames, dim=1)  # (B, n_frames, P)
+
+
+# --- inference: a whole clip's poses from its timed words (the baseline_bt stage after training) ---
+
+def clip_words(words: Sequence[str], starts: Sequence[float], ends: Sequence[float]) -> ClipWords:
+    if not len(words) == len(starts) == len(ends):
+        raise ValueError(f"{len(words)} words, {len(starts)} starts and {len(ends)} ends")
+    return ClipWords(list(words), np.asarray(starts, dtype=float), np.asarray(ends, dtype=float))
+
+
+def encode_words(word_lists: Sequence[Sequence[str]], vocab: Vocab) -> tuple[torch.Tensor, torch.Tensor]:
+    L = max([len(w) for w in word_lists] + [1])
+    words = torch.full((len(word_lists), L), PAD, dtype=torch.int64)
+    lengths = torch.tensor([len(w) for w in word_lists], dtype=torch.int64)
+    for i, w in enumerate(word_lists):
+        if w:
+            words[i, :len(w)] = torch.tensor(vocab.encode(w), dtype=torch.int64)
+    return words, lengths
+
+
+@torch.no_grad()
+def generate_bt(model: BT, vocab: Vocab, words: Sequence[str], starts: Sequence[float],
+                ends: Sequence[float], n_frames: int, seed_pose: np.ndarray,
+                fps: float = 20.0) -> np.ndarray:
+    """Poses (n_frames, pose_dim) for a clip from its timed words (seconds from the clip start).
+
+
+    seed_pose (pose_dim,): the pose the first window starts from (the mean pose; zeros on
+    standardised data). See the module docstring for windows and cross-fading.
+    """
+    c = model.config
+    clip = clip_words(words, starts, ends)
+    seed_pose = np.asarray(seed_pose, dtype=np.float32)
+    if seed_pose.shape != (c.pose_dim,):
+        raise ValueError(f"seed_pose must have shape ({c.pose_dim},), got {seed_pose.shape}")
+    if n_frames < 0 or fps <= 0:
+        raise ValueError(f"need n_frames >= 0 and fps > 0, got {n_frames} and {fps}")
+    if n_frames == 0:
+        return np.zeros((0, c.pose_dim), dtype=np.float32)
+    S, N, stride = c.n_seed, c.n_frames, c.stride
+    n_windows = max(1, math.ceil((n_frames - S) / stride))
+    device = next(model.parameters()).device
+    was_training = model.training
+    model.eval()
+    out = torch.empty((n_windows * stride + S, c.pose_dim), device=device)
+    out[:S] = torch.as_tensor(seed_pose, device=device)
+    fade = (torch.arange(1, S + 1, device=device, dtype=torch.float32) / (S + 1))[:, None]  # (S, 1)
+    try:
+        for k in range(n_windows):
+            f0 = k * stride
+            ws, _, _ = clip.overlapping(f0 / fps, (f0 + N) / fps)
+            w, lengths = encode_words([ws], vocab)
+            seed = out[f0:f0 + S][None]  # (1, S, P)
+            pred = model(w.to(device), lengths.to(device), seed)[0]  # (N, P)
+            out[f0:f0 + S] = (1 - fade) * out[f0:f0 + S] + fade * pred[:S]
+            out[f0 + S:f0 + N] = pred[S:]
+    finally:
+        model.train(was_training)
+    return out[:n_frames].cpu().numpy()

@@ -10,10 +10,14 @@ pass raw positions (cm) to `encode` and `forward`; normalisation happens inside.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from g2v.models.batches import iterate_minibatches
 
 
 @dataclass
@@ -129,3 +133,51 @@ class FGDExtractor(nn.Module):
         """
         z = self.encode(x)
         return self.decode_normalised(z), z
+
+
+# --- inference: windows of positions and their features, what evaluate needs of a trained extractor ---
+
+def make_windows(P: np.ndarray, window: int = 30, stride: int = 10) -> np.ndarray:
+    """Cut positions (F, J, 3) into float32 windows (N, window, J*3), N = 1 + (F - window) // stride
+    (0 when F < window)."""
+    P = np.asarray(P)
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise ValueError(f"expected joint positions of shape (F, J, 3), got {P.shape}")
+    if window < 1 or stride < 1:
+        raise ValueError(f"window and stride must be positive, got {window}, {stride}")
+    F_, J = P.shape[0], P.shape[1]
+    flat = P.reshape(F_, J * 3).astype(np.float32)
+    if F_ < window:
+        return np.zeros((0, window, J * 3), dtype=np.float32)
+    starts = range(0, F_ - window + 1, stride)
+    return np.stack([flat[s:s + window] for s in starts])
+
+
+@torch.no_grad()
+def extract_features(model: FGDExtractor, P_list: Sequence[np.ndarray], window: int | None = None,
+                     stride: int = 10, batch_size: int = 512) -> np.ndarray:
+    """FGD features (N, feature_dim) of all windows of all position sequences (F, J, 3).
+
+
+    window defaults to (and must equal) the model's window; sequences shorter than it add none.
+    """
+    cfg = model.config
+    window = cfg.window if window is None else window
+    if window != cfg.window:
+        raise ValueError(f"the extractor was trained on {cfg.window}-frame windows, not {window}")
+    parts = []
+    for i, P in enumerate(P_list):
+        w = make_windows(P, window, stride)
+        if w.shape[2] != cfg.n_channels:
+            raise ValueError(f"sequence {i} has {w.shape[2] // 3} joints, the extractor expects "
+                             f"{cfg.n_joints}")
+        parts.append(w)
+    W = np.concatenate(parts) if parts else np.zeros((0, window, cfg.n_channels), np.float32)
+    if W.shape[0] == 0:
+        raise ValueError(f"no sequence is at least {window} frames long: no windows to encode")
+    model.eval()
+    device = next(model.parameters()).device
+    x = torch.from_numpy(W)
+    feats = [model.encode(x[idx].to(device)).cpu()
+             for idx in iterate_minibatches(x.shape[0], batch_size, shuffle=False)]
+    return torch.cat(feats).numpy()

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from g2v.models.checkpoint import load_model
 from g2v.models.dae import DAE, DAEConfig
-from g2v.train.common import load_model
 
 
 def load_frame_codec(dae_dir: Path) -> DAE | None:

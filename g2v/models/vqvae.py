@@ -49,9 +49,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from g2v.models.batches import iterate_minibatches
 
 QUANTIZERS = ("soft", "hard", "none")
 SOFT_SCALES = ("per_dim", "full")
@@ -343,3 +346,44 @@ class VQVAE(nn.Module):
         losses = {"recon": recon_loss, "kl": kl, "total": recon_loss + self.config.kl_weight * kl}
         return recon, tokens, losses
 
+
+# --- inference: the stages that only use a trained model (chunk, evaluate) need nothing from train/ ---
+
+def check_chunks(name: str, chunks: np.ndarray, config: VQVAEConfig) -> None:
+    """Raise ValueError unless chunks is a finite (N, chunk_len, input_dim) array with N >= 1."""
+    want = (config.chunk_len, config.input_dim)
+    if chunks.ndim != 3 or chunks.shape[1:] != want:
+        raise ValueError(f"{name}: expected shape (N, {want[0]}, {want[1]}), got {chunks.shape}")
+    if chunks.shape[0] == 0:
+        raise ValueError(f"{name}: no chunks")
+    bad = ~np.isfinite(chunks).all(axis=(1, 2))
+    if bad.any():
+        raise ValueError(f"{name}: chunk {int(np.argmax(bad))} has non-finite values")
+
+
+@torch.no_grad()
+def encode_all(model: VQVAE, chunks: torch.Tensor, batch_size: int) -> torch.Tensor:
+    """z_e (N, latent) for every chunk, in eval mode (the VAE's posterior means)."""
+    model.eval()
+    return torch.cat([model.encode(chunks[idx]) for idx in
+                      iterate_minibatches(len(chunks), batch_size, shuffle=False)])
+
+
+@torch.no_grad()
+def tokenize(model: VQVAE, chunks: np.ndarray, batch_size: int = 256) -> np.ndarray:
+    """Token id per chunk, (N, n, D) -> (N,) int64, with the model in eval mode."""
+    chunks = np.asarray(chunks, dtype=np.float32)
+    if chunks.ndim == 3 and len(chunks) == 0:
+        return np.empty(0, dtype=np.int64)
+    check_chunks("chunks", chunks, model.config)
+    model.eval()
+    device = next(model.parameters()).device
+    x = torch.from_numpy(chunks).to(device)
+    out = []
+    for idx in iterate_minibatches(len(x), batch_size, shuffle=False):
+        _, tokens, _, _ = model.quantize(model.encode(x[idx]))
+        out.append(tokens.cpu())
+    tokens = torch.cat(out).numpy().astype(np.int64)
+    if (tokens < 0).any():
+        raise RuntimeError("this VAE has no KMeans centroids yet: it cannot tokenise")
+    return tokens

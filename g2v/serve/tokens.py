@@ -1,6 +1,6 @@
 """The translator's decoding for many utterances at once: `translate_clip`, batched over utterances.
 
-`translate_clip` (g2v.train.translator) decodes one utterance as a chain of windows of T tokens, each window's
+`translate_clip` (g2v.models.translation) decodes one utterance as a chain of windows of T tokens, each window's
 token 0 being the previous window's last; per window it runs the word encoder once and the decoder T steps, all
 at batch size 1. At that size a step is a few dozen tiny torch calls whose cost is the calls, not the
 arithmetic, so eight concurrent utterances decoded one by one cost eight times what they cost decoded together.
@@ -29,10 +29,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from g2v.models.translation import TranslatorWindow, encode_windows
 from g2v.models.translator import EncodedWords, Translator, choose_tokens
 from g2v.text.timing import ClipWords
 from g2v.text.vocab import Vocab
-from g2v.train.translator import TranslatorWindow, encode_windows
 
 
 @dataclass

@@ -11,7 +11,7 @@ Writes: model.pt        {"config", "state_dict"} of g2v.models.bt.BT
 
 Training windows are `window` standardised frames every `stride` frames of each training clip (mirrored copies
 too, speaking their source clip's words), with the words overlapping each window; the first `seed_frames` are
-the seed. The val split's windows drive early stopping. Each test clip is then generated whole (g2v.train.bt
+the seed. The val split's windows drive early stopping. Each test clip is then generated whole (g2v.models.bt
 generate_bt: consecutive windows, each seeded by the last frames so far, the first by the mean training pose),
 un-standardised, projected onto SO(3) and smoothed with Savitzky-Golay as the released baseline does.
 """
@@ -23,7 +23,8 @@ import numpy as np
 import pandas as pd
 
 from g2v.errors import ParamError
-from g2v.models.bt import BT, BTConfig
+from g2v.models.bt import BT, BTConfig, generate_bt
+from g2v.models.checkpoint import save_model
 from g2v.motion.canonical import rotations_from_features
 from g2v.motion.rotations import project_to_so3
 from g2v.motion.smooth import smooth_rotations
@@ -33,8 +34,7 @@ from g2v.tables import clip_rows, read_vectors
 from g2v.text.timing import ClipWords, source_clip
 from g2v.text.vectors import load_vectors
 from g2v.text.vocab import Vocab
-from g2v.train.bt import BTSample, bt_samples, generate_bt, train_bt
-from g2v.train.common import save_model
+from g2v.train.bt import BTSample, bt_samples, train_bt
 
 
 def clip_words(words: pd.DataFrame) -> dict[str, ClipWords]:

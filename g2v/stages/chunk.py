@@ -22,12 +22,11 @@ import pandas as pd
 import torch
 
 from g2v import sizing
-from g2v.models.vqvae import VQVAE, VQVAEConfig
+from g2v.models.checkpoint import load_model
+from g2v.models.vqvae import VQVAE, VQVAEConfig, tokenize
 from g2v.stages.vqvae import training_chunk_count
 from g2v.tables import clip_rows, read_vectors
 from g2v.text.timing import ClipWords, source_clip
-from g2v.train.common import load_model
-from g2v.train.vqvae import tokenize
 
 
 def run(ctx) -> dict:

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import json
 
+from g2v.models.checkpoint import save_model
 from g2v.models.dae import DAEConfig
 from g2v.tables import read_vectors
-from g2v.train.common import save_model
 from g2v.train.dae import train_dae
 
 

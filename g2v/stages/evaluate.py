@@ -40,18 +40,17 @@ from g2v.metrics.kinematic import (acceleration_histogram, average_acceleration,
 from g2v.metrics.tokens import diversity, mean_bleu4, perplexity, token_histogram
 from g2v.motion.canonical import canonical_positions, features_from_rotations
 from g2v.motion.posture import centre_clip
+from g2v.models.checkpoint import load_model
 from g2v.models.dae import DAE
+from g2v.models.fgd import FGDExtractor, FGDExtractorConfig, extract_features
 from g2v.models.latents import encode_frames, load_frame_codec
-from g2v.models.vqvae import VQVAE, VQVAEConfig
+from g2v.models.vqvae import VQVAE, VQVAEConfig, tokenize
 from g2v.report.markdown import ReportInfo, report_markdown
 from g2v.report.plots import plot_codebook_usage, plot_histograms, plot_training_curves
 from g2v.report.style import GROUND_TRUTH
 from g2v.report.tables import table1_records
 from g2v.report.video import StickFigureVideo, Word, stick_bones, write_video
 from g2v.systems import CorpusContext, ground_truth, load_corpus_context, read_system
-from g2v.train.common import load_model
-from g2v.train.fgd import extract_features, load_fgd_extractor
-from g2v.train.vqvae import tokenize
 
 # System id -> the stage whose artifact holds its motion; the ground truth comes from preprocess.
 SYSTEM_STAGES = {"proposed": "generate", "baseline_bt": "baseline_bt", "baseline_mean": "baseline_mean",
@@ -267,7 +266,7 @@ def run(ctx) -> dict:
     if models.vqvae.config.chunk_len != n:
         raise ValueError(f"evaluate: the VQ-VAE was trained on {models.vqvae.config.chunk_len}-frame chunks, "
                          f"vqvae.chunk_len is {n}")
-    extractor = load_fgd_extractor(ctx.input("fgd_extractor") / "model.pt")
+    extractor = load_model(ctx.input("fgd_extractor") / "model.pt", FGDExtractor, FGDExtractorConfig)
     bin_width = float(p["hist_bin_width"])
     max_values = {"velocity": float(p["hist_max_velocity"]), "acceleration": float(p["hist_max_acceleration"])}
     edges = {k: histogram_edges(bin_width, max_values[k]) for k in KINDS}

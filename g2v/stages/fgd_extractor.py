@@ -3,7 +3,7 @@
 Reads:  preprocess (positions.parquet: clip, split, mirrored, frame, positions[3*J] in the file's units, root at
         the origin); params `fgd_extractor`.
 Writes: model.pt       {"config", "state_dict"} of g2v.models.fgd.FGDExtractor, the training windows' per-channel
-                       mean and std included (g2v.train.fgd.save_fgd_extractor)
+                       mean and std included (buffers of the state dict, g2v.models.checkpoint)
         curve.parquet  epoch, train_loss, val_loss (L1 + velocity L1, normalised units)
 Windows of `window` frames every `stride` frames are cut inside each clip, never across two: training windows
 from the training split (mirrored copies too, they are real motion), validation windows from the validation
@@ -15,8 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from g2v.models.checkpoint import save_model
+from g2v.models.fgd import make_windows
 from g2v.tables import clip_rows, read_vectors
-from g2v.train.fgd import make_windows, save_fgd_extractor, train_fgd_extractor
+from g2v.train.fgd import train_fgd_extractor
 
 
 def split_windows(meta: pd.DataFrame, positions: np.ndarray, split: str, window: int,
@@ -45,7 +47,7 @@ def run(ctx) -> dict:
     model, curve, metrics = train_fgd_extractor(
         train, val, epochs=int(p["epochs"]), batch_size=int(p["batch_size"]), lr=float(p["lr"]),
         seed=int(p["seed"]), device=ctx.device, progress=ctx.show_progress, feature_dim=int(p["feature_dim"]))
-    save_fgd_extractor(ctx.out / "model.pt", model.cpu())
+    save_model(ctx.out / "model.pt", model.cpu(), model.config)
     curve.to_parquet(ctx.out / "curve.parquet", index=False)
     ctx.table("curve", curve.round(6).to_dict("records"))
     ctx.log(f"{metrics['n_train_windows']} training windows, best validation loss "

@@ -21,11 +21,12 @@ import numpy as np
 import pandas as pd
 
 from g2v import sizing
+from g2v.models.checkpoint import save_model
+from g2v.models.translation import TranslatorWindow
 from g2v.models.translator import TranslatorConfig
 from g2v.text.vectors import load_vectors
 from g2v.text.vocab import Vocab
-from g2v.train.common import save_model
-from g2v.train.translator import TranslatorWindow, token_targets, train_translator
+from g2v.train.translator import token_targets, train_translator
 
 
 def windows_of(table: pd.DataFrame, split: str) -> list[TranslatorWindow]:

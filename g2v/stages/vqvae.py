@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from g2v import sizing
+from g2v.models.checkpoint import save_model
 from g2v.models.vqvae import VQVAEConfig
 from g2v.tables import clip_rows, read_vectors
-from g2v.train.common import save_model
 from g2v.train.vqvae import make_chunks, train_vqvae
 
 

@@ -1,4 +1,4 @@
-"""Training and generation for the text baseline BT (g2v.models.bt, Yoon et al. 2019).
+"""Training for the text baseline BT (g2v.models.bt, Yoon et al. 2019).
 
 Samples (`BTSample`): windows of config.n_frames (30) standardised poses taken every
 config.stride (20) frames from a clip, with the words overlapping the window (a word's
@@ -17,14 +17,13 @@ config (the released baseline's 5 / 0.1 / 0.5):
   grows with the distance from the mean pose, so subtracting it pushes away from the static mean
   pose that plain L1 regression collapses to.
 
-Generation (`generate_bt`) covers a clip with consecutive windows at stride n_frames - n_seed;
+Generation (`generate_bt`, in g2v.models.bt) covers a clip with consecutive windows at stride n_frames - n_seed;
 each window is seeded with the last n_seed frames produced so far (the first with the given
 mean pose) and its prediction of those n_seed frames is cross-faded into what is already there
 with linear weights (j + 1) / (n_seed + 1), j = 0..n_seed-1.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -33,11 +32,11 @@ import pandas as pd
 import torch
 from torch.nn import functional as F
 
-from g2v.models.bt import BT, BTConfig
-from g2v.text.timing import ClipWords
-from g2v.text.vocab import PAD, Vocab
+from g2v.models.batches import iterate_minibatches
+from g2v.models.bt import BT, BTConfig, clip_words, encode_words
+from g2v.text.vocab import Vocab
 from g2v.train import common
-from g2v.train.common import EarlyStopping, iterate_minibatches, resolve_device, seed_everything
+from g2v.train.common import EarlyStopping, resolve_device, seed_everything
 
 CURVE_COLUMNS = ["epoch", "train_loss", "val_loss", "val_l1"]
 
@@ -61,19 +60,13 @@ def bt_samples(poses: np.ndarray, words: Sequence[str], starts: Sequence[float],
         raise ValueError(f"poses: expected shape (N, {config.pose_dim}), got {poses.shape}")
     if fps <= 0:
         raise ValueError(f"fps must be > 0, got {fps}")
-    clip = _clip_words(words, starts, ends)
+    clip = clip_words(words, starts, ends)
     out = []
     for f0 in range(0, poses.shape[0] - config.n_frames + 1, config.stride):
         ws, _, _ = clip.overlapping(f0 / fps, (f0 + config.n_frames) / fps)
         if len(ws) >= min_words:
             out.append(BTSample(ws, poses[f0:f0 + config.n_frames].copy()))
     return out
-
-
-def _clip_words(words: Sequence[str], starts: Sequence[float], ends: Sequence[float]) -> ClipWords:
-    if not len(words) == len(starts) == len(ends):
-        raise ValueError(f"{len(words)} words, {len(starts)} starts and {len(ends)} ends")
-    return ClipWords(list(words), np.asarray(starts, dtype=float), np.asarray(ends, dtype=float))
 
 
 def bt_loss(pred: torch.Tensor, target: torch.Tensor,
@@ -106,16 +99,6 @@ class _SampleTensors:
                               self.poses[idx].to(device))
 
 
-def _encode_words(word_lists: Sequence[Sequence[str]], vocab: Vocab) -> tuple[torch.Tensor, torch.Tensor]:
-    L = max([len(w) for w in word_lists] + [1])
-    words = torch.full((len(word_lists), L), PAD, dtype=torch.int64)
-    lengths = torch.tensor([len(w) for w in word_lists], dtype=torch.int64)
-    for i, w in enumerate(word_lists):
-        if w:
-            words[i, :len(w)] = torch.tensor(vocab.encode(w), dtype=torch.int64)
-    return words, lengths
-
-
 def _encode_samples(samples: Sequence[BTSample], vocab: Vocab, config: BTConfig,
                     what: str) -> _SampleTensors:
     shape = (config.n_frames, config.pose_dim)
@@ -124,7 +107,7 @@ def _encode_samples(samples: Sequence[BTSample], vocab: Vocab, config: BTConfig,
             raise ValueError(f"{what} {i}: poses have shape {np.shape(s.poses)}, expected {shape}")
         if not np.isfinite(s.poses).all():
             raise ValueError(f"{what} {i}: poses contain non-finite values")
-    words, lengths = _encode_words([s.words for s in samples], vocab)
+    words, lengths = encode_words([s.words for s in samples], vocab)
     poses = torch.from_numpy(np.stack([np.asarray(s.poses, dtype=np.float32) for s in samples]))
     return _SampleTensors(words, lengths, poses)
 
@@ -212,41 +195,3 @@ def train_bt(train_samples: Sequence[BTSample], val_samples: Sequence[BTSample],
     return model, pd.DataFrame(rows, columns=CURVE_COLUMNS), metrics
 
 
-@torch.no_grad()
-def generate_bt(model: BT, vocab: Vocab, words: Sequence[str], starts: Sequence[float],
-                ends: Sequence[float], n_frames: int, seed_pose: np.ndarray,
-                fps: float = 20.0) -> np.ndarray:
-    """Poses (n_frames, pose_dim) for a clip from its timed words (seconds from the clip start).
-
-    seed_pose (pose_dim,): the pose the first window starts from (the mean pose; zeros on
-    standardised data). See the module docstring for windows and cross-fading.
-    """
-    c = model.config
-    clip = _clip_words(words, starts, ends)
-    seed_pose = np.asarray(seed_pose, dtype=np.float32)
-    if seed_pose.shape != (c.pose_dim,):
-        raise ValueError(f"seed_pose must have shape ({c.pose_dim},), got {seed_pose.shape}")
-    if n_frames < 0 or fps <= 0:
-        raise ValueError(f"need n_frames >= 0 and fps > 0, got {n_frames} and {fps}")
-    if n_frames == 0:
-        return np.zeros((0, c.pose_dim), dtype=np.float32)
-    S, N, stride = c.n_seed, c.n_frames, c.stride
-    n_windows = max(1, math.ceil((n_frames - S) / stride))
-    device = next(model.parameters()).device
-    was_training = model.training
-    model.eval()
-    out = torch.empty((n_windows * stride + S, c.pose_dim), device=device)
-    out[:S] = torch.as_tensor(seed_pose, device=device)
-    fade = (torch.arange(1, S + 1, device=device, dtype=torch.float32) / (S + 1))[:, None]  # (S, 1)
-    try:
-        for k in range(n_windows):
-            f0 = k * stride
-            ws, _, _ = clip.overlapping(f0 / fps, (f0 + N) / fps)
-            w, lengths = _encode_words([ws], vocab)
-            seed = out[f0:f0 + S][None]  # (1, S, P)
-            pred = model(w.to(device), lengths.to(device), seed)[0]  # (N, P)
-            out[f0:f0 + S] = (1 - fade) * out[f0:f0 + S] + fade * pred[:S]
-            out[f0 + S:f0 + N] = pred[S:]
-    finally:
-        model.train(was_training)
-    return out[:n_frames].cpu().numpy()

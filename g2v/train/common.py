@@ -1,26 +1,23 @@
-"""Utilities every training loop shares: seeding, devices, minibatches, early stopping,
-progress bars and the on-disk model format.
+"""Utilities every training loop shares: seeding, devices, early stopping and progress bars.
 
-The model format is a plain dict {"config": asdict(config), "state_dict": tensors} written with
-torch.save, so loading needs no pickled classes (weights_only=True) and survives refactors of the
-module code as long as parameter names stay the same.
+Minibatches (g2v.models.batches) and the model format (g2v.models.checkpoint) live under models/: inference
+uses them too.
 """
 from __future__ import annotations
 
 import copy
-import dataclasses
 import random
 import sys
-from pathlib import Path
-from typing import Any, Iterable, Iterator, TypeVar
+from typing import Iterable, TypeVar
 
 import numpy as np
 import torch
 from torch import nn
 from tqdm import tqdm
 
+from g2v.models.checkpoint import state_dict_to_cpu
+
 T = TypeVar("T")
-M = TypeVar("M", bound=nn.Module)
 
 
 def seed_everything(seed: int) -> None:
@@ -48,24 +45,6 @@ def resolve_device(spec: str) -> torch.device:
             raise ValueError(f"device {spec!r} requested but CUDA is not available")
         return torch.device(spec)
     raise ValueError(f"unknown device {spec!r}: expected 'auto', 'cpu' or 'cuda'")
-
-
-def iterate_minibatches(n: int, batch_size: int, shuffle: bool,
-                        generator: torch.Generator | None = None) -> Iterator[torch.Tensor]:
-    """Yield int64 index tensors covering range(n) once, in batches of at most batch_size.
-
-    The last batch may be smaller; nothing is dropped, so every sample counts in every epoch.
-    """
-    if batch_size <= 0:
-        raise ValueError(f"batch_size must be positive, got {batch_size}")
-    order = torch.randperm(n, generator=generator) if shuffle else torch.arange(n)
-    for start in range(0, n, batch_size):
-        yield order[start:start + batch_size]
-
-
-def state_dict_to_cpu(model: nn.Module) -> dict[str, torch.Tensor]:
-    """A detached CPU copy of the model's state dict (safe to keep while training goes on)."""
-    return {k: v.detach().to("cpu", copy=True) for k, v in model.state_dict().items()}
 
 
 class EarlyStopping:
@@ -109,36 +88,3 @@ def progress(iterable: Iterable[T], desc: str, enabled: bool,
         return iterable
     return tqdm(iterable, desc=desc, total=total, file=sys.stderr, leave=False,
                 dynamic_ncols=True)
-
-
-def save_model(path: str | Path, model: nn.Module, config: Any) -> None:
-    """Write {"config": asdict(config), "state_dict": CPU tensors} to path."""
-    if not dataclasses.is_dataclass(config) or isinstance(config, type):
-        raise TypeError(f"config must be a dataclass instance, got {type(config).__name__}")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {"config": dataclasses.asdict(config), "state_dict": state_dict_to_cpu(model)}
-    # Write then rename so a crash never leaves a truncated model behind a valid name.
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)
-
-
-def load_model(path: str | Path, cls: type[M], config_cls: type,
-               map_location: str | torch.device = "cpu") -> M:
-    """Rebuild cls(config_cls(**saved_config)), load the saved weights (weights_only) and return
-    the model in eval mode (call .train() to fine-tune it)."""
-    path = Path(path)
-    payload = torch.load(path, map_location=map_location, weights_only=True)
-    if not isinstance(payload, dict) or "config" not in payload or "state_dict" not in payload:
-        raise ValueError(f"{path}: not a saved model (expected keys 'config' and 'state_dict')")
-    known = {f.name for f in dataclasses.fields(config_cls)}
-    saved = payload["config"]
-    unknown = sorted(set(saved) - known)
-    if unknown:
-        raise ValueError(f"{path}: config keys {unknown} unknown to {config_cls.__name__}")
-    config = config_cls(**saved)
-    model = cls(config)
-    model.load_state_dict(payload["state_dict"])
-    return model.eval()
-

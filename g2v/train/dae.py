@@ -13,7 +13,8 @@ from torch.nn import functional as F
 
 from g2v.models.dae import DAE, DAEConfig
 from g2v.train import common
-from g2v.train.common import EarlyStopping, iterate_minibatches, resolve_device, seed_everything
+from g2v.models.batches import iterate_minibatches
+from g2v.train.common import EarlyStopping, resolve_device, seed_everything
 
 
 def check_frames(name: str, frames: np.ndarray, dim: int) -> None:

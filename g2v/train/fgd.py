@@ -1,4 +1,4 @@
-"""Training and use of the FGD feature extractor (g2v/models/fgd.py).
+"""Training of the FGD feature extractor (g2v/models/fgd.py, which also cuts windows and extracts features).
 
 Windows: joint positions P (F, J, 3) in cm are cut into windows (N, T, J*3) of T frames every
 `stride` frames. The extractor is trained on real training-set windows only, with the loss of
@@ -10,34 +10,17 @@ epoch with the lowest validation loss.
 from __future__ import annotations
 
 import time
-from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import torch
 import torch.nn.functional as F
 
+from g2v.models.batches import iterate_minibatches
 from g2v.models.fgd import FGDExtractor, FGDExtractorConfig
-from g2v.train.common import (EarlyStopping, iterate_minibatches, load_model, resolve_device,
-                              save_model, seed_everything)
+from g2v.train.common import EarlyStopping, resolve_device, seed_everything
 from g2v.train.common import progress as progress_bar
-
-
-def make_windows(P: np.ndarray, window: int = 30, stride: int = 10) -> np.ndarray:
-    """Cut positions (F, J, 3) into float32 windows (N, window, J*3), N = 1 + (F - window) // stride
-    (0 when F < window)."""
-    P = np.asarray(P)
-    if P.ndim != 3 or P.shape[2] != 3:
-        raise ValueError(f"expected joint positions of shape (F, J, 3), got {P.shape}")
-    if window < 1 or stride < 1:
-        raise ValueError(f"window and stride must be positive, got {window}, {stride}")
-    F_, J = P.shape[0], P.shape[1]
-    flat = P.reshape(F_, J * 3).astype(np.float32)
-    if F_ < window:
-        return np.zeros((0, window, J * 3), dtype=np.float32)
-    starts = range(0, F_ - window + 1, stride)
-    return np.stack([flat[s:s + window] for s in starts])
 
 
 def window_statistics(windows: np.ndarray,
@@ -155,43 +138,3 @@ def train_fgd_extractor(windows_train: np.ndarray, windows_val: np.ndarray, *, e
         "train_seconds": time.perf_counter() - start,
     }
     return model, curve, metrics
-
-
-@torch.no_grad()
-def extract_features(model: FGDExtractor, P_list: Sequence[np.ndarray], window: int | None = None,
-                     stride: int = 10, batch_size: int = 512) -> np.ndarray:
-    """FGD features (N, feature_dim) of all windows of all position sequences (F, J, 3).
-
-    window defaults to (and must equal) the model's window; sequences shorter than it add none.
-    """
-    cfg = model.config
-    window = cfg.window if window is None else window
-    if window != cfg.window:
-        raise ValueError(f"the extractor was trained on {cfg.window}-frame windows, not {window}")
-    parts = []
-    for i, P in enumerate(P_list):
-        w = make_windows(P, window, stride)
-        if w.shape[2] != cfg.n_channels:
-            raise ValueError(f"sequence {i} has {w.shape[2] // 3} joints, the extractor expects "
-                             f"{cfg.n_joints}")
-        parts.append(w)
-    W = np.concatenate(parts) if parts else np.zeros((0, window, cfg.n_channels), np.float32)
-    if W.shape[0] == 0:
-        raise ValueError(f"no sequence is at least {window} frames long: no windows to encode")
-    model.eval()
-    device = next(model.parameters()).device
-    x = torch.from_numpy(W)
-    feats = [model.encode(x[idx].to(device)).cpu()
-             for idx in iterate_minibatches(x.shape[0], batch_size, shuffle=False)]
-    return torch.cat(feats).numpy()
-
-
-def save_fgd_extractor(path: str | Path, model: FGDExtractor) -> None:
-    """State dict (normalisation buffers included) + config dict; no pickled classes."""
-    save_model(path, model, model.config)
-
-
-def load_fgd_extractor(path: str | Path, map_location: str | torch.device = "cpu") -> FGDExtractor:
-    model = load_model(path, FGDExtractor, FGDExtractorConfig, map_location=map_location)
-    model.eval()
-    return model

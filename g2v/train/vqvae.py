@@ -5,7 +5,7 @@
   codebook on encoder outputs (codebook_init "data"), re-seeds dead codes after each epoch when
   the config asks for it, and for quantizer "none" fits KMeans on the
   training posterior means afterwards so the VAE has tokens.
-- tokenize maps chunks to token ids with a trained model.
+- tokenize (g2v.models.vqvae) maps chunks to token ids with a trained model.
 
 Perplexity (eq. 9) is exp(entropy) of a token histogram. PPL_VQ, "the average codebook usage of
 the VQ-VAE to encode the gesture at the training time", is the perplexity of the final model's
@@ -23,9 +23,10 @@ import pandas as pd
 import torch
 from sklearn.cluster import KMeans
 
-from g2v.models.vqvae import VQVAE, SoftQuantizer, VQVAEConfig
+from g2v.models.batches import iterate_minibatches
+from g2v.models.vqvae import VQVAE, SoftQuantizer, VQVAEConfig, check_chunks, encode_all, tokenize
 from g2v.train import common
-from g2v.train.common import EarlyStopping, iterate_minibatches, resolve_device, seed_everything
+from g2v.train.common import EarlyStopping, resolve_device, seed_everything
 
 
 def make_chunks(latents: np.ndarray, n: int, stride: int) -> np.ndarray:
@@ -54,26 +55,6 @@ def token_perplexity(tokens: np.ndarray | torch.Tensor, codebook_size: int) -> f
     return math.exp(-(p * p.log()).sum().item())
 
 
-def check_chunks(name: str, chunks: np.ndarray, config: VQVAEConfig) -> None:
-    """Raise ValueError unless chunks is a finite (N, chunk_len, input_dim) array with N >= 1."""
-    want = (config.chunk_len, config.input_dim)
-    if chunks.ndim != 3 or chunks.shape[1:] != want:
-        raise ValueError(f"{name}: expected shape (N, {want[0]}, {want[1]}), got {chunks.shape}")
-    if chunks.shape[0] == 0:
-        raise ValueError(f"{name}: no chunks")
-    bad = ~np.isfinite(chunks).all(axis=(1, 2))
-    if bad.any():
-        raise ValueError(f"{name}: chunk {int(np.argmax(bad))} has non-finite values")
-
-
-@torch.no_grad()
-def encode_all(model: VQVAE, chunks: torch.Tensor, batch_size: int) -> torch.Tensor:
-    """z_e (N, latent) for every chunk, in eval mode (the VAE's posterior means)."""
-    model.eval()
-    return torch.cat([model.encode(chunks[idx]) for idx in
-                      iterate_minibatches(len(chunks), batch_size, shuffle=False)])
-
-
 @torch.no_grad()
 def evaluate(model: VQVAE, chunks: torch.Tensor, batch_size: int,
              token_mse: bool = True) -> tuple[float, float, torch.Tensor]:
@@ -97,26 +78,6 @@ def evaluate(model: VQVAE, chunks: torch.Tensor, batch_size: int,
             sq_tok = float("nan")
         tokens.append(tok)
     return sq / chunks.numel(), sq_tok / chunks.numel(), torch.cat(tokens)
-
-
-@torch.no_grad()
-def tokenize(model: VQVAE, chunks: np.ndarray, batch_size: int = 256) -> np.ndarray:
-    """Token id per chunk, (N, n, D) -> (N,) int64, with the model in eval mode."""
-    chunks = np.asarray(chunks, dtype=np.float32)
-    if chunks.ndim == 3 and len(chunks) == 0:
-        return np.empty(0, dtype=np.int64)
-    check_chunks("chunks", chunks, model.config)
-    model.eval()
-    device = next(model.parameters()).device
-    x = torch.from_numpy(chunks).to(device)
-    out = []
-    for idx in iterate_minibatches(len(x), batch_size, shuffle=False):
-        _, tokens, _, _ = model.quantize(model.encode(x[idx]))
-        out.append(tokens.cpu())
-    tokens = torch.cat(out).numpy().astype(np.int64)
-    if (tokens < 0).any():
-        raise RuntimeError("this VAE has no KMeans centroids yet: it cannot tokenise")
-    return tokens
 
 
 def _reseed_dead(model: VQVAE, epoch_tokens: torch.Tensor, x_train: torch.Tensor,
