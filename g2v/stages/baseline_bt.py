@@ -24,7 +24,6 @@ import pandas as pd
 
 from g2v.errors import ParamError
 from g2v.models.bt import BT, BTConfig, generate_bt
-from g2v.models.checkpoint import save_model
 from g2v.motion.canonical import rotations_from_features
 from g2v.motion.rotations import project_to_so3
 from g2v.motion.smooth import smooth_rotations
@@ -35,6 +34,7 @@ from g2v.text.timing import ClipWords, source_clip
 from g2v.text.vectors import load_vectors
 from g2v.text.vocab import Vocab
 from g2v.train.bt import BTSample, bt_samples, train_bt
+from g2v.train.fit import save_trained
 
 
 def clip_words(words: pd.DataFrame) -> dict[str, ClipWords]:
@@ -101,10 +101,8 @@ def run(ctx) -> dict:
     model, curve, metrics = train_bt(
         train, val, vocab, vectors, config, epochs=p["epochs"], batch_size=p["batch_size"], lr=p["lr"],
         patience=p["patience"], seed=p["seed"], device=ctx.device, progress=ctx.show_progress)
-    save_model(ctx.out / "model.pt", model, config)
+    save_trained(ctx, model, config, curve)
     (ctx.out / "vocab.json").write_text(json.dumps(vocab.to_dict()))
-    curve.to_parquet(ctx.out / "curve.parquet", index=False)
-    ctx.table("curve", curve.round(6).to_dict("records"))
 
     seed_pose = x[(meta["split"] == "train").to_numpy()].mean(axis=0)  # standardised mean training pose
     motions = {clip: clip_motion(model, vocab, words.get(clip, ClipWords.empty()), corpus.frames(clip), seed_pose,

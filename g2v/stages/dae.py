@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import json
 
-from g2v.models.checkpoint import save_model
 from g2v.models.dae import DAEConfig
 from g2v.tables import read_vectors
 from g2v.train.dae import train_dae
+from g2v.train.fit import save_trained
 
 
 def run(ctx) -> dict:
@@ -30,7 +30,5 @@ def run(ctx) -> dict:
     model, curve, metrics = train_dae(train, val, config, epochs=p["epochs"], batch_size=p["batch_size"],
                                       lr=p["lr"], patience=p["patience"], seed=p["seed"], device=ctx.device,
                                       progress=ctx.show_progress)
-    save_model(ctx.out / "model.pt", model, config)
-    curve.to_parquet(ctx.out / "curve.parquet", index=False)
-    ctx.table("curve", curve.round(6).to_dict("records"))
+    save_trained(ctx, model, config, curve)
     return {"enabled": True, **{k: float(v) for k, v in metrics.items()}}

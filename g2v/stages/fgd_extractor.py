@@ -15,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from g2v.models.checkpoint import save_model
 from g2v.models.fgd import make_windows
 from g2v.tables import clip_rows, read_vectors
 from g2v.train.fgd import train_fgd_extractor
+from g2v.train.fit import save_trained
 
 
 def split_windows(meta: pd.DataFrame, positions: np.ndarray, split: str, window: int,
@@ -47,9 +47,7 @@ def run(ctx) -> dict:
     model, curve, metrics = train_fgd_extractor(
         train, val, epochs=int(p["epochs"]), batch_size=int(p["batch_size"]), lr=float(p["lr"]),
         seed=int(p["seed"]), device=ctx.device, progress=ctx.show_progress, feature_dim=int(p["feature_dim"]))
-    save_model(ctx.out / "model.pt", model.cpu(), model.config)
-    curve.to_parquet(ctx.out / "curve.parquet", index=False)
-    ctx.table("curve", curve.round(6).to_dict("records"))
+    save_trained(ctx, model, model.config, curve)
     ctx.log(f"{metrics['n_train_windows']} training windows, best validation loss "
             f"{metrics['best_val_loss']:.4f} at epoch {metrics['best_epoch']}")
     return {k: (float(v) if isinstance(v, float) else int(v)) for k, v in metrics.items()}

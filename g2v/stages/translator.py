@@ -21,11 +21,11 @@ import numpy as np
 import pandas as pd
 
 from g2v import sizing
-from g2v.models.checkpoint import save_model
 from g2v.models.translation import TranslatorWindow
 from g2v.models.translator import TranslatorConfig
 from g2v.text.vectors import load_vectors
 from g2v.text.vocab import Vocab
+from g2v.train.fit import save_trained
 from g2v.train.translator import token_targets, train_translator
 
 
@@ -61,9 +61,7 @@ def run(ctx) -> dict:
         monitor=p["monitor"], progress=ctx.show_progress,
         targets=token_targets(np.load(ctx.input("chunk") / "token_distances.npy"), p["target_smoothing"])
         if p["target_smoothing"] > 0 else None)
-    save_model(ctx.out / "model.pt", model, config)
+    save_trained(ctx, model, config, curve)
     (ctx.out / "vocab.json").write_text(json.dumps(vocab.to_dict()))
-    curve.to_parquet(ctx.out / "curve.parquet", index=False)
-    ctx.table("curve", curve.round(6).to_dict("records"))
     return {"train_windows": len(train), "val_windows": len(val), "vocab": len(vocab),
             "vectors_found": round(float(np.mean(found)), 4), **{k: float(v) for k, v in metrics.items()}}

@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from g2v import sizing
-from g2v.models.checkpoint import save_model
 from g2v.models.vqvae import VQVAEConfig
 from g2v.tables import clip_rows, read_vectors
+from g2v.train.fit import save_trained
 from g2v.train.vqvae import make_chunks, train_vqvae
 
 
@@ -50,8 +50,6 @@ def run(ctx) -> dict:
     model, curve, metrics = train_vqvae(train, val, config, epochs=epochs, batch_size=batch,
                                         lr=p["lr"], patience=p["patience"], seed=p["seed"], device=ctx.device,
                                         progress=ctx.show_progress)
-    save_model(ctx.out / "model.pt", model, config)
-    curve.to_parquet(ctx.out / "curve.parquet", index=False)
-    ctx.table("curve", curve.round(6).to_dict("records"))
+    save_trained(ctx, model, config, curve)
     return {"train_chunks": int(len(train)), "val_chunks": int(len(val)), "training_chunks_n": N,
             **{k: float(v) for k, v in metrics.items()}}

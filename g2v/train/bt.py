@@ -35,8 +35,8 @@ from torch.nn import functional as F
 from g2v.models.batches import iterate_minibatches
 from g2v.models.bt import BT, BTConfig, clip_words, encode_words
 from g2v.text.vocab import Vocab
-from g2v.train import common
-from g2v.train.common import EarlyStopping, resolve_device, seed_everything
+from g2v.train.common import resolve_device
+from g2v.train.fit import fit
 
 CURVE_COLUMNS = ["epoch", "train_loss", "val_loss", "val_l1"]
 
@@ -151,37 +151,24 @@ def train_bt(train_samples: Sequence[BTSample], val_samples: Sequence[BTSample],
     dev = resolve_device(device) if isinstance(device, str) else device
     S = config.n_seed
 
-    seed_everything(seed)
-    generator = torch.Generator().manual_seed(seed)
-    model = BT(config)
-    if vectors is not None:
-        model.load_word_vectors(vectors)
-    model.to(dev)
-    optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=lr)
-    stopper = EarlyStopping(patience)
+    def build() -> BT:
+        model = BT(config)
+        if vectors is not None:
+            model.load_word_vectors(vectors)
+        return model
 
-    rows = []
-    for epoch in common.progress(range(epochs), "BT", progress, total=epochs):
-        model.train()
-        total = 0.0
-        for idx in iterate_minibatches(len(train_samples), batch_size, shuffle=True,
-                                       generator=generator):
-            b = train_t.batch(idx, dev)
-            loss, _ = bt_loss(model(b.words, b.lengths, b.poses[:, :S]), b.poses, config)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if grad_clip is not None:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
-            optimizer.step()
-            total += loss.item() * len(idx)
+    def train_loss(model: BT, idx: torch.Tensor, _generator) -> torch.Tensor:
+        b = train_t.batch(idx, dev)
+        return bt_loss(model(b.words, b.lengths, b.poses[:, :S]), b.poses, config)[0]
+
+    def end_epoch(model: BT, epoch: int, train_loss: float) -> tuple[float, dict]:
         val_loss, val_l1 = _evaluate(model, val_t, batch_size, dev)
-        rows.append({"epoch": epoch, "train_loss": total / len(train_samples),
-                     "val_loss": val_loss, "val_l1": val_l1})
-        if stopper.step(val_loss, model, epoch):
-            break
+        return val_loss, {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "val_l1": val_l1}
 
-    stopper.restore(model)
-    model.to("cpu").eval()
+    fitted = fit(build, train_loss, end_epoch, n_train=len(train_samples), epochs=epochs, batch_size=batch_size,
+                 seed=seed, lr=lr, grad_clip=grad_clip, patience=patience, device=dev, desc="BT",
+                 show_progress=progress)
+    model, rows = fitted.model, fitted.rows
     _, val_l1 = _evaluate(model, val_t, batch_size, torch.device("cpu"))
     target = val_t.poses[:, S:]
     mean_pose = train_t.poses.reshape(-1, config.pose_dim).mean(dim=0)
@@ -189,7 +176,7 @@ def train_bt(train_samples: Sequence[BTSample], val_samples: Sequence[BTSample],
         "val_l1": val_l1,
         "mean_pose_l1": float((target - mean_pose).abs().mean()),
         "hold_l1": float((target - val_t.poses[:, S - 1:S]).abs().mean()),
-        "best_epoch": int(stopper.best_epoch),
+        "best_epoch": int(fitted.best_epoch),
         "epochs_run": len(rows),
     }
     return model, pd.DataFrame(rows, columns=CURVE_COLUMNS), metrics

@@ -1,4 +1,5 @@
-"""Training loop for the frame-level DAE (g2v.models.dae): MSE reconstruction, Adam, early stopping.
+"""Training of the frame-level DAE (g2v.models.dae): MSE reconstruction through g2v.train.fit (Adam, early
+stopping).
 
 Defaults follow the paper (lr 1e-3). The released code's recipe is reachable through the arguments:
 lr=5e-4, betas=(0.5, 0.999), grad_clip=5.0, epochs=20, batch_size=128, with
@@ -11,10 +12,10 @@ import pandas as pd
 import torch
 from torch.nn import functional as F
 
-from g2v.models.dae import DAE, DAEConfig
-from g2v.train import common
 from g2v.models.batches import iterate_minibatches
-from g2v.train.common import EarlyStopping, resolve_device, seed_everything
+from g2v.models.dae import DAE, DAEConfig
+from g2v.train.common import resolve_device
+from g2v.train.fit import fit
 
 
 def check_frames(name: str, frames: np.ndarray, dim: int) -> None:
@@ -59,43 +60,33 @@ def train_dae(train: np.ndarray, val: np.ndarray, config: DAEConfig, *, epochs: 
         raise ValueError(f"epochs must be >= 1, got {epochs}")
     dev = resolve_device(device) if isinstance(device, str) else device
 
-    seed_everything(seed)
-    generator = torch.Generator().manual_seed(seed)
-    model = DAE(config)
-    model.set_data_std(torch.from_numpy(train.std(axis=0)))
-    model.to(dev)
-    optimizer = torch.optim.Adam(model.parameters(), lr=lr, betas=betas)
-    stopper = EarlyStopping(patience)
-
     x_train = torch.from_numpy(train).to(dev)
     x_val = torch.from_numpy(val).to(dev)
-    rows = []
-    for epoch in common.progress(range(epochs), "DAE", progress, total=epochs):
-        model.train()
-        total = 0.0
-        for idx in iterate_minibatches(len(x_train), batch_size, shuffle=True, generator=generator):
-            x = x_train[idx.to(dev)]
-            loss = F.mse_loss(model(x), x)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if grad_clip is not None:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
-            optimizer.step()
-            total += loss.item() * len(idx)
-        val_loss = evaluate_mse(model, x_val, batch_size)
-        rows.append({"epoch": epoch, "train_loss": total / len(x_train), "val_loss": val_loss})
-        if stopper.step(val_loss, model, epoch):
-            break
 
-    stopper.restore(model)
-    model.to("cpu").eval()
+    def build() -> DAE:
+        model = DAE(config)
+        model.set_data_std(torch.from_numpy(train.std(axis=0)))
+        return model
+
+    def train_loss(model: DAE, idx: torch.Tensor, _generator) -> torch.Tensor:
+        x = x_train[idx.to(dev)]
+        return F.mse_loss(model(x), x)
+
+    def end_epoch(model: DAE, epoch: int, train_loss: float) -> tuple[float, dict]:
+        val_loss = evaluate_mse(model, x_val, batch_size)
+        return val_loss, {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss}
+
+    fitted = fit(build, train_loss, end_epoch, n_train=len(x_train), epochs=epochs, batch_size=batch_size,
+                 seed=seed, lr=lr, betas=betas, grad_clip=grad_clip, patience=patience, device=dev, desc="DAE",
+                 show_progress=progress)
+    model, rows = fitted.model, fitted.rows
     val_mse = evaluate_mse(model, torch.from_numpy(val), batch_size)
     mean_frame_mse = float(((val - train.mean(axis=0)) ** 2).mean())
     metrics = {
         "val_mse": val_mse,
         "mean_frame_val_mse": mean_frame_mse,
         "ratio": val_mse / mean_frame_mse if mean_frame_mse > 0 else float("inf"),
-        "best_epoch": int(stopper.best_epoch),
+        "best_epoch": int(fitted.best_epoch),
         "epochs_run": len(rows),
     }
     return model, pd.DataFrame(rows, columns=["epoch", "train_loss", "val_loss"]), metrics

@@ -19,8 +19,8 @@ import torch.nn.functional as F
 
 from g2v.models.batches import iterate_minibatches
 from g2v.models.fgd import FGDExtractor, FGDExtractorConfig
-from g2v.train.common import EarlyStopping, resolve_device, seed_everything
-from g2v.train.common import progress as progress_bar
+from g2v.train.common import resolve_device
+from g2v.train.fit import fit
 
 
 def window_statistics(windows: np.ndarray,
@@ -71,7 +71,7 @@ def train_fgd_extractor(windows_train: np.ndarray, windows_val: np.ndarray, *, e
                         ) -> tuple[FGDExtractor, pd.DataFrame, dict[str, Any]]:
     """Train the extractor on real windows (N, T, J*3) float32.
 
-    Returns (model with the best-validation weights, on `device`, in eval mode;
+    Returns (model with the best-validation weights, on the CPU, in eval mode;
     curve DataFrame [epoch, train_loss, val_loss] for epochs 1..epochs, where train_loss is the
     mean over that epoch's batches in train mode; metrics dict).
     """
@@ -87,50 +87,46 @@ def train_fgd_extractor(windows_train: np.ndarray, windows_val: np.ndarray, *, e
     if batch_size < 2:
         raise ValueError(f"batch_size must be >= 2 for batch norm, got {batch_size}")
 
-    seed_everything(seed)
     dev = resolve_device(device)
     config = FGDExtractorConfig(n_joints=Wt.shape[2] // 3, window=Wt.shape[1],
                                 feature_dim=feature_dim)
-    model = FGDExtractor(config)
-    mean, std = window_statistics(Wt, std_floor)
-    model.set_normalisation(torch.from_numpy(mean), torch.from_numpy(std))
-    model.to(dev)
-    optimiser = torch.optim.Adam(model.parameters(), lr=lr)
-    shuffle_gen = torch.Generator().manual_seed(seed)
     xt = torch.from_numpy(np.ascontiguousarray(Wt, dtype=np.float32))
     xv = torch.from_numpy(np.ascontiguousarray(Wv, dtype=np.float32))
 
-    start = time.perf_counter()
-    initial_val = evaluate_loss(model, xv)
-    stopper = EarlyStopping(patience=None)
-    rows = []
-    for epoch in progress_bar(range(1, epochs + 1), "fgd extractor", progress, total=epochs):
-        model.train()
-        loss_sum, seen = 0.0, 0
-        for idx in iterate_minibatches(xt.shape[0], batch_size, shuffle=True,
-                                       generator=shuffle_gen):
-            if len(idx) < 2:
-                continue  # batch norm cannot train on a single window; it is reshuffled next epoch
-            x = xt[idx].to(dev)
-            recon, _ = model(x)
-            loss = reconstruction_loss(recon, model.normalise(x))
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            optimiser.step()
-            loss_sum += loss.item() * len(idx)
-            seen += len(idx)
+    def build() -> FGDExtractor:
+        model = FGDExtractor(config)
+        mean, std = window_statistics(Wt, std_floor)
+        model.set_normalisation(torch.from_numpy(mean), torch.from_numpy(std))
+        return model
+
+    initial = []
+
+    def measure_initial(model: FGDExtractor, _generator) -> None:
+        initial.append(evaluate_loss(model, xv))
+
+    def train_loss(model: FGDExtractor, idx: torch.Tensor, _generator) -> torch.Tensor:
+        x = xt[idx].to(dev)
+        recon, _ = model(x)
+        return reconstruction_loss(recon, model.normalise(x))
+
+    def end_epoch(model: FGDExtractor, epoch: int, train_loss: float) -> tuple[float, dict]:
         val = evaluate_loss(model, xv)
-        rows.append({"epoch": epoch, "train_loss": loss_sum / seen, "val_loss": val})
-        stopper.step(val, model, epoch)
-    stopper.restore(model)
-    model.eval()
+        # Epochs count from 1 in this curve (epoch 0 would be the untrained model: initial_val_loss).
+        return val, {"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val}
+
+    start = time.perf_counter()
+    # min_batch 2: batch norm cannot train on a single window; it is reshuffled next epoch.
+    fitted = fit(build, train_loss, end_epoch, n_train=xt.shape[0], epochs=epochs, batch_size=batch_size,
+                 seed=seed, lr=lr, patience=None, device=dev, desc="fgd extractor", show_progress=progress,
+                 min_batch=2, on_start=measure_initial)
+    model, rows = fitted.model, fitted.rows
 
     curve = pd.DataFrame(rows, columns=["epoch", "train_loss", "val_loss"])
     metrics = {
-        "initial_val_loss": initial_val,
+        "initial_val_loss": initial[0],
         "final_val_loss": rows[-1]["val_loss"],
-        "best_val_loss": stopper.best_loss,
-        "best_epoch": stopper.best_epoch,
+        "best_val_loss": fitted.best_loss,
+        "best_epoch": fitted.best_epoch + 1,
         "epochs": epochs,
         "n_train_windows": int(Wt.shape[0]),
         "n_val_windows": int(Wv.shape[0]),

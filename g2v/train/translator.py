@@ -3,8 +3,8 @@
 A sample is a `TranslatorWindow` (g2v.models.translation, where decoding lives too): the words overlapping a
 window, their start times relative to it, and the window's T gesture tokens.
 
-Training: cross-entropy over the scored positions (1..T-1 with first_token="given", all T with
-"predict"), Adam, gradient-norm clipping, early stopping on the teacher-forced validation loss,
+Training (g2v.train.fit): cross-entropy over the scored positions (1..T-1 with first_token="given", all T
+with "predict"), Adam, gradient-norm clipping, early stopping on the teacher-forced validation loss,
 the best epoch's weights restored. Validation accuracy and BLEU-4 are measured the way the model
 is used: free-running greedy decoding (the true first token given in "given" mode), over the
 scored positions only, so a given token never counts as a correct prediction.
@@ -23,8 +23,8 @@ from g2v.models.batches import iterate_minibatches
 from g2v.models.translation import WindowTensors, as_window, encode_windows
 from g2v.models.translator import Translator, TranslatorConfig
 from g2v.text.vocab import PAD, UNK, Vocab
-from g2v.train import common
-from g2v.train.common import EarlyStopping, resolve_device, seed_everything
+from g2v.train.common import resolve_device
+from g2v.train.fit import fit
 
 CURVE_COLUMNS = ["epoch", "train_loss", "val_loss", "val_token_acc", "val_bleu4"]
 MONITORS = ("val_loss", "val_token_acc", "last")
@@ -122,44 +122,35 @@ def train_translator(train_windows: Sequence[Any], val_windows: Sequence[Any], v
     val_t = encode_windows(val_w, vocab, config, what="val window")
     dev = resolve_device(device) if isinstance(device, str) else device
 
-    seed_everything(seed)
-    generator = torch.Generator().manual_seed(seed)
-    model = Translator(config)
-    if vectors is not None:
-        model.load_word_vectors(vectors)
-    model.to(dev)
-    optimizer = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=lr)
-    stopper = EarlyStopping(patience)
     train_targets = None if targets is None else targets.to(dev)
 
-    rows = []
-    for epoch in common.progress(range(epochs), "translator", progress, total=epochs):
-        model.train()
-        total = 0.0
-        for idx in iterate_minibatches(len(train_w), batch_size, shuffle=True, generator=generator):
-            b = train_t.batch(idx, dev)
-            if word_dropout > 0:
-                # Unknown words now and then: the model cannot learn a window by its exact wording.
-                drop = (torch.rand(b.words.shape, generator=generator) < word_dropout).to(dev) & (b.words != PAD)
-                b.words = torch.where(drop, torch.full_like(b.words, UNK), b.words)
-            logits = model(b.words, b.lengths, b.tokens, teacher_forcing_ratio=teacher_forcing,
-                           generator=generator, times=b.times)
-            loss = model.sequence_loss(logits, b.tokens, train_targets)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if grad_clip is not None:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
-            optimizer.step()
-            total += loss.item() * len(idx)
+    def build() -> Translator:
+        model = Translator(config)
+        if vectors is not None:
+            model.load_word_vectors(vectors)
+        return model
+
+    def train_loss(model: Translator, idx: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        b = train_t.batch(idx, dev)
+        if word_dropout > 0:
+            # Unknown words now and then: the model cannot learn a window by its exact wording.
+            drop = (torch.rand(b.words.shape, generator=generator) < word_dropout).to(dev) & (b.words != PAD)
+            b.words = torch.where(drop, torch.full_like(b.words, UNK), b.words)
+        logits = model(b.words, b.lengths, b.tokens, teacher_forcing_ratio=teacher_forcing,
+                       generator=generator, times=b.times)
+        return model.sequence_loss(logits, b.tokens, train_targets)
+
+    def end_epoch(model: Translator, epoch: int, train_loss: float) -> tuple[float | None, dict]:
         val_loss = _validation_loss(model, val_t, batch_size, dev)
         acc, bleu = _scores(model, _greedy(model, val_t, batch_size, dev), val_t.tokens)
-        rows.append({"epoch": epoch, "train_loss": total / len(train_w), "val_loss": val_loss,
-                     "val_token_acc": acc, "val_bleu4": bleu})
-        if monitor != "last" and stopper.step(val_loss if monitor == "val_loss" else -acc, model, epoch):
-            break
+        watched = None if monitor == "last" else val_loss if monitor == "val_loss" else -acc
+        return watched, {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "val_token_acc": acc,
+                         "val_bleu4": bleu}
 
-    stopper.restore(model)
-    model.to("cpu").eval()
+    fitted = fit(build, train_loss, end_epoch, n_train=len(train_w), epochs=epochs, batch_size=batch_size,
+                 seed=seed, lr=lr, grad_clip=grad_clip, patience=patience, device=dev, desc="translator",
+                 show_progress=progress)
+    model, rows = fitted.model, fitted.rows
     cpu = torch.device("cpu")
     acc, bleu = _scores(model, _greedy(model, val_t, batch_size, cpu), val_t.tokens)
     s = model.first_scored_step
@@ -169,7 +160,7 @@ def train_translator(train_windows: Sequence[Any], val_windows: Sequence[Any], v
         "majority_acc": float((val_t.tokens[:, s:] == majority).float().mean()),
         "val_bleu4": bleu,
         "val_loss": _validation_loss(model, val_t, batch_size, cpu),
-        "best_epoch": int(stopper.best_epoch) if monitor != "last" else len(rows) - 1,
+        "best_epoch": int(fitted.best_epoch) if monitor != "last" else len(rows) - 1,
         "epochs_run": len(rows),
     }
     return model, pd.DataFrame(rows, columns=CURVE_COLUMNS), metrics

@@ -25,8 +25,8 @@ from sklearn.cluster import KMeans
 
 from g2v.models.batches import iterate_minibatches
 from g2v.models.vqvae import VQVAE, SoftQuantizer, VQVAEConfig, check_chunks, encode_all, tokenize
-from g2v.train import common
-from g2v.train.common import EarlyStopping, resolve_device, seed_everything
+from g2v.train.common import resolve_device
+from g2v.train.fit import fit
 
 
 def make_chunks(latents: np.ndarray, n: int, stride: int) -> np.ndarray:
@@ -123,62 +123,60 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
     K = config.codebook_size
     vq = config.quantizer != "none"
 
-    seed_everything(seed)
-    generator = torch.Generator().manual_seed(seed)
-    model = VQVAE(config).to(dev)
-    optimizer = torch.optim.Adam(model.parameters(), lr=lr, betas=betas)
-    stopper = EarlyStopping(patience)
     x_train = torch.from_numpy(train).to(dev)
     x_val = torch.from_numpy(val).to(dev)
-
-    if vq and config.codebook_init == "data":
-        picks = (torch.randperm(len(x_train), generator=generator)[:K] if len(x_train) >= K
-                 else torch.randint(len(x_train), (K,), generator=generator))
-        model.init_codebook(encode_all(model, x_train[picks.to(dev)], batch_size), generator)
-
-    rows = []
+    epoch_tokens: list[torch.Tensor] = []       # the tokens the training passes chose, this epoch
+    sums = {"recon": 0.0, "aux": 0.0}
     reseeded_total = 0
-    for epoch in common.progress(range(epochs), f"VQ-VAE ({config.quantizer})", progress, total=epochs):
-        model.train()
+
+    def start_codebook(model: VQVAE, generator: torch.Generator) -> None:
+        if vq and config.codebook_init == "data":
+            picks = (torch.randperm(len(x_train), generator=generator)[:K] if len(x_train) >= K
+                     else torch.randint(len(x_train), (K,), generator=generator))
+            model.init_codebook(encode_all(model, x_train[picks.to(dev)], batch_size), generator)
+
+    def start_epoch(model: VQVAE, epoch: int) -> None:
         if isinstance(model.quantizer, SoftQuantizer) and config.anneal_to != 1.0:
             frac = min(1.0, epoch / max(1.0, 0.7 * (epochs - 1)))
             model.quantizer.sharpness.fill_(config.anneal_to ** frac)
-        recon_sum, aux_sum, epoch_tokens = 0.0, 0.0, []
-        for idx in iterate_minibatches(len(x_train), batch_size, shuffle=True, generator=generator):
-            x = x_train[idx.to(dev)]
-            _, tokens, losses = model(x)
-            optimizer.zero_grad(set_to_none=True)
-            losses["total"].backward()
-            if grad_clip is not None:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
-            optimizer.step()
-            recon_sum += losses["recon"].item() * len(idx)
-            aux = losses["codebook"] + losses["commit"] if vq else losses["kl"]
-            aux_sum += aux.item() * len(idx)
-            epoch_tokens.append(tokens.detach())
-        epoch_tokens = torch.cat(epoch_tokens)
+        epoch_tokens.clear()
+        sums.update(recon=0.0, aux=0.0)
+
+    def train_loss(model: VQVAE, idx: torch.Tensor, _generator) -> torch.Tensor:
+        _, tokens, losses = model(x_train[idx.to(dev)])
+        sums["recon"] += losses["recon"].item() * len(idx)
+        aux = losses["codebook"] + losses["commit"] if vq else losses["kl"]
+        sums["aux"] += aux.item() * len(idx)
+        epoch_tokens.append(tokens.detach())
+        return losses["total"]
+
+    def end_epoch(model: VQVAE, epoch: int, _train_loss: float) -> tuple[float, dict]:
+        tokens = torch.cat(epoch_tokens)
         val_recon, val_token_recon, val_tokens = evaluate(model, x_val, batch_size, token_mse=vq)
-        stop = stopper.step(val_token_recon if vq else val_recon, model, epoch)
-        reseeded = 0
-        if vq and config.reseed_dead_codes and not stop and epoch + 1 < epochs:
-            reseeded = _reseed_dead(model, epoch_tokens, x_train, batch_size, generator)
-            reseeded_total += reseeded
-        rows.append({
+        return val_token_recon if vq else val_recon, {
             "epoch": epoch,
-            "train_recon": recon_sum / len(x_train),
+            "train_recon": sums["recon"] / len(x_train),
             "val_recon": val_recon,
             "val_token_recon": val_token_recon,
-            "train_ppl": token_perplexity(epoch_tokens, K) if vq else float("nan"),
+            "train_ppl": token_perplexity(tokens, K) if vq else float("nan"),
             "val_ppl": token_perplexity(val_tokens, K) if vq else float("nan"),
-            "train_aux": aux_sum / len(x_train),
-            "codes_used": int(torch.unique(epoch_tokens).numel()) if vq else 0,
-            "reseeded": reseeded,
-        })
-        if stop:
-            break
+            "train_aux": sums["aux"] / len(x_train),
+            "codes_used": int(torch.unique(tokens).numel()) if vq else 0,
+        }
 
-    stopper.restore(model)
-    model.to("cpu").eval()
+    def reseed(model: VQVAE, epoch: int, stopping: bool, generator: torch.Generator) -> dict:
+        nonlocal reseeded_total
+        n = 0
+        if vq and config.reseed_dead_codes and not stopping and epoch + 1 < epochs:
+            n = _reseed_dead(model, torch.cat(epoch_tokens), x_train, batch_size, generator)
+            reseeded_total += n
+        return {"reseeded": n}
+
+    fitted = fit(lambda: VQVAE(config), train_loss, end_epoch, n_train=len(x_train), epochs=epochs,
+                 batch_size=batch_size, seed=seed, lr=lr, betas=betas, grad_clip=grad_clip, patience=patience,
+                 device=dev, desc=f"VQ-VAE ({config.quantizer})", show_progress=progress, on_start=start_codebook,
+                 on_epoch=start_epoch, after_epoch=reseed)
+    model, rows = fitted.model, fitted.rows
     x_train, x_val = x_train.cpu(), x_val.cpu()
     if not vq:
         mu = encode_all(model, x_train, batch_size).numpy().astype(np.float64)
@@ -200,7 +198,7 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
         "codes_used": int(torch.unique(train_tokens).numel()),
         "val_ppl": token_perplexity(val_tokens, K),
         "codebook_size": K,
-        "best_epoch": int(stopper.best_epoch),
+        "best_epoch": int(fitted.best_epoch),
         "epochs_run": len(rows),
         "reseeded_total": reseeded_total,
     }
