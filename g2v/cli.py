@@ -72,6 +72,22 @@ def cmd_status(args) -> int:
     return 0
 
 
+def cmd_dag(args) -> int:
+    """The DAG and the catalog from g2v/pipeline.py alone: no params, no store, nothing imported but it."""
+    from g2v import pipeline
+    if args.markdown:
+        print(pipeline.writes_table())
+        return 0
+    for s in pipeline.STAGES:
+        reads = ", ".join(s.inputs) if s.inputs else "(the corpus)"
+        print(f"{s.name:<16} <- {reads}    params: {', '.join(s.params)}    {s.module}")
+        print(f"{'':<16}    {s.doc}")
+        for o in s.outputs:
+            columns = f"  [{', '.join(o.columns)}]" if o.columns else ""
+            print(f"{'':<16}    {o.name:<22} {o.path}{'  (optional)' if o.optional else ''}{columns}")
+    return 0
+
+
 def _size(n: float) -> str:
     for unit in ("B", "KB", "MB", "GB"):
         if n < 1024 or unit == "GB":
@@ -278,6 +294,10 @@ def build_parser() -> argparse.ArgumentParser:
     _plan_args(p)
     p.add_argument("--json", action="store_true", help="one JSON object")
     p.set_defaults(func=cmd_status)
+
+    p = sub.add_parser("dag", help="the stages, what each reads, and the files each writes (the catalog)")
+    p.add_argument("--markdown", action="store_true", help="the README's \"what each stage writes\" table")
+    p.set_defaults(func=cmd_dag)
 
     p = sub.add_parser("artifacts", help="what is stored, per stage")
     _plan_args(p)

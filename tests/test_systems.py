@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -173,13 +172,15 @@ def test_baseline_random_pieces_are_real_training_chunks(built_store, corpus):
 
 
 def test_baseline_random_is_seeded(built_store, tmp_path):
+    from g2v.engine.runner import StageContext
     from g2v.stages import baseline_random
 
     def run(seed: int, out: Path) -> dict[str, np.ndarray]:
         out.mkdir()
         inputs = {s: _latest(built_store, s) for s in ("ingest", "preprocess", "chunk")}
-        ctx = SimpleNamespace(params={"baseline_random": {"seed": seed}}, input=inputs.__getitem__, out=out,
-                              log=lambda msg: None, table=lambda name, rows: None)
+        # The engine's own context, outside the engine: inputs and outputs by catalog name, nothing stored.
+        ctx = StageContext(stage="baseline_random", key="test", params={"baseline_random": {"seed": seed}},
+                           inputs=inputs, out=out, runtime={})
         baseline_random.run(ctx)
         return read_system(out)
 

@@ -20,6 +20,7 @@ from g2v import pipeline
 from g2v.errors import StageError
 from g2v.engine.plan import Plan
 from g2v.engine.contents import describe_files
+from g2v.engine.outputs import output_problems
 from g2v.engine.store import now_iso, read_manifest
 from g2v.engine.threads import apply_threads, choose_threads
 from g2v.engine.units import run_units
@@ -58,11 +59,20 @@ class StageContext:
         self.units_total += len(specs)
         return paths
 
-    def input(self, name: str) -> Path:
+    def input(self, name: str, output: str | None = None, **fields: str) -> Path:
+        """An input stage's artifact folder, or with `output` one of its files by its catalog name
+        (g2v/pipeline.py WRITES): ctx.input("preprocess", "frames"), ctx.input("ingest", "motion", clip=c)."""
         try:
-            return self.inputs[name]
+            folder = self.inputs[name]
         except KeyError:
             raise KeyError(f"stage {self.stage} did not declare input '{name}'") from None
+        return folder if output is None else folder / pipeline.stage(name).output(output).file(**fields)
+
+    def output(self, name: str, **fields: str) -> Path:
+        """Where this stage writes its declared output `name` (its folder is made)."""
+        path = self.out / pipeline.stage(self.stage).output(name).file(**fields)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return path
 
     def input_manifest(self, name: str) -> dict:
         """An input artifact's manifest (its metrics and the sizes it chose), read through the store."""
@@ -150,6 +160,10 @@ def execute(plan: Plan, name: str, force: bool = False,
                 apply_threads(ctx.threads)
             t_run = time.perf_counter()
             metrics = module.run(ctx) or {}
+            problems = output_problems(pipeline.stage(name), tmp)
+            if problems:
+                raise StageError(f"stage {name}: its files differ from its outputs in g2v/pipeline.py (WRITES): "
+                                 + "; ".join(problems))
         except BaseException as e:
             shutil.rmtree(tmp, ignore_errors=True)
             if isinstance(e, Exception) and not isinstance(e, StageError):

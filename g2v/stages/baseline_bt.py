@@ -85,8 +85,8 @@ def run(ctx) -> dict:
     pre = ctx.input("preprocess")
     corpus = load_corpus_context(ctx.input("ingest"), pre)
     fps = corpus.fps
-    meta, x = read_vectors(pre / "frames.parquet", "features")
-    words = clip_words(pd.read_parquet(ctx.input("ingest") / "words.parquet"))
+    meta, x = read_vectors(ctx.input("preprocess", "frames"), "features")
+    words = clip_words(pd.read_parquet(ctx.input("ingest", "words")))
 
     # Windows and vocabulary do not depend on the word vectors, so cut them with a provisional config.
     shape = bt_config(p, vocab_size=2, embed_dim=1, pose_dim=x.shape[1])
@@ -102,7 +102,7 @@ def run(ctx) -> dict:
         train, val, vocab, vectors, config, epochs=p["epochs"], batch_size=p["batch_size"], lr=p["lr"],
         patience=p["patience"], seed=p["seed"], device=ctx.device, progress=ctx.show_progress)
     save_trained(ctx, model, config, curve)
-    (ctx.out / "vocab.json").write_text(json.dumps(vocab.to_dict()))
+    ctx.output("vocab").write_text(json.dumps(vocab.to_dict()))
 
     seed_pose = x[(meta["split"] == "train").to_numpy()].mean(axis=0)  # standardised mean training pose
     motions = {clip: clip_motion(model, vocab, words.get(clip, ClipWords.empty()), corpus.frames(clip), seed_pose,

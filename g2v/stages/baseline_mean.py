@@ -35,7 +35,7 @@ def mean_pose(frames_path: Path, standardiser: Standardiser) -> np.ndarray:
 def run(ctx) -> dict:
     pre = ctx.input("preprocess")
     corpus = load_corpus_context(ctx.input("ingest"), pre)
-    pose = mean_pose(pre / "frames.parquet", corpus.standardiser)
+    pose = mean_pose(ctx.input("preprocess", "frames"), corpus.standardiser)
     clips = corpus.test_clips()
     motions = {c: np.broadcast_to(pose, (corpus.clip(c).frames, 15, 3, 3)) for c in clips}
     ctx.log(f"mean training pose for {len(clips)} test clips")

@@ -48,9 +48,9 @@ def run(ctx) -> dict:
     seed = int(ctx.params["baseline_random"]["seed"])
     pre = ctx.input("preprocess")
     corpus = load_corpus_context(ctx.input("ingest"), pre)
-    train, n = training_chunks(pd.read_parquet(ctx.input("chunk") / "chunks.parquet"))
+    train, n = training_chunks(pd.read_parquet(ctx.input("chunk", "chunks")))
 
-    meta, x = read_vectors(pre / "frames.parquet", "features", filters=[("split", "==", "train")])
+    meta, x = read_vectors(ctx.input("preprocess", "frames"), "features", filters=[("split", "==", "train")])
     raw = corpus.standardiser.invert(x)                                            # (N, 135)
     # Row of each (clip, frame) in `raw`: chunks name their frames by clip and frame number.
     row_of = {clip: rows.to_numpy()[np.argsort(meta["frame"].to_numpy()[rows.to_numpy()])]
@@ -74,7 +74,7 @@ def run(ctx) -> dict:
         pieces += [{"clip": clip, "piece": j, "start_frame": j * n, "source_clip": train["clip"].iloc[k],
                     "source_start": int(train["start_frame"].iloc[k])} for j, k in enumerate(picks)]
     pieces = pd.DataFrame(pieces)
-    pieces.to_parquet(ctx.out / "pieces.parquet", index=False)
+    pieces.to_parquet(ctx.output("pieces"), index=False)
     distinct = int(len(pieces[["source_clip", "source_start"]].drop_duplicates()))
     ctx.log(f"{len(pieces)} random training chunks ({distinct} distinct of {len(train)}) "
             f"for {len(motions)} test clips")

@@ -32,16 +32,16 @@ from g2v.text.timing import ClipWords, source_clip
 def run(ctx) -> dict:
     c = ctx.params["chunk"]
     fps = float(ctx.params["preprocess"]["fps"])
-    model = load_model(ctx.input("vqvae") / "model.pt", VQVAE, VQVAEConfig)
+    model = load_model(ctx.input("vqvae", "model"), VQVAE, VQVAEConfig)
     n = model.config.chunk_len
     W = c["window_frames"]
     if W % n:
         raise ValueError(f"chunk.window_frames ({W}) must be a multiple of vqvae.chunk_len ({n})")
-    meta, z = read_vectors(ctx.input("encode") / "latents.parquet", "latent")
+    meta, z = read_vectors(ctx.input("encode", "latents"), "latent")
     stride = sizing.resolve(ctx, "chunk", "window_stride", c["window_stride"],
                             sizing.chunk_stride(training_chunk_count(meta, n), n, "chunk",
                                                 min_frames=max(1, round(fps / 4))))
-    words = pd.read_parquet(ctx.input("ingest") / "words.parquet")
+    words = pd.read_parquet(ctx.input("ingest", "words"))
     by_clip = {clip: ClipWords.from_table(rows) for clip, rows in words.groupby("clip")}
 
     chunk_rows, chunk_x, win_rows, win_x = [], [], [], []
@@ -74,14 +74,14 @@ def run(ctx) -> dict:
     else:
         windows = pd.DataFrame(columns=["clip", "split", "mirrored", "window", "start_frame", "start_s", "end_s",
                                         "words", "word_starts", "word_ends", "tokens"])
-    chunks.to_parquet(ctx.out / "chunks.parquet", index=False)
-    windows.to_parquet(ctx.out / "windows.parquet", index=False)
+    chunks.to_parquet(ctx.output("chunks"), index=False)
+    windows.to_parquet(ctx.output("windows"), index=False)
     # How alike the tokens' motions are: the mean squared difference between two tokens' decoded chunks.
     with torch.no_grad():
         decoded = model.decode_tokens(torch.arange(model.config.codebook_size)).flatten(1)  # (K, n * D)
-        np.save(ctx.out / "token_distances.npy", (torch.cdist(decoded, decoded) ** 2 / decoded.shape[1]).numpy())
+        np.save(ctx.output("token_distances"), (torch.cdist(decoded, decoded) ** 2 / decoded.shape[1]).numpy())
     # What the tokens are, read by the translator from here rather than from params (auto sizes included).
-    (ctx.out / "tokens.json").write_text(json.dumps({
+    ctx.output("tokens").write_text(json.dumps({
         "codebook_size": int(model.config.codebook_size), "chunk_len": n, "fps": fps,
         "chunk_seconds": n / fps, "window_chunks": W // n}, indent=1))
     counts = windows["split"].value_counts().to_dict() if len(windows) else {}

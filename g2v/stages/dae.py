@@ -19,9 +19,9 @@ from g2v.train.fit import save_trained
 def run(ctx) -> dict:
     p = ctx.params["dae"]
     if not p["enabled"]:
-        (ctx.out / "disabled.json").write_text(json.dumps({"enabled": False}))
+        ctx.output("disabled").write_text(json.dumps({"enabled": False}))
         return {"enabled": False}
-    meta, x = read_vectors(ctx.input("preprocess") / "frames.parquet", "centred")
+    meta, x = read_vectors(ctx.input("preprocess", "frames"), "centred")
     train, val = x[(meta["split"] == "train").to_numpy()], x[(meta["split"] == "val").to_numpy()]
     if len(val) == 0:
         raise ValueError("dae: the validation split is empty; set data.val to at least one clip")

@@ -11,8 +11,8 @@ from g2v.tables import read_vectors, write_vectors
 
 
 def run(ctx) -> dict:
-    meta, x = read_vectors(ctx.input("preprocess") / "frames.parquet", "centred")
+    meta, x = read_vectors(ctx.input("preprocess", "frames"), "centred")
     codec = load_frame_codec(ctx.input("dae"))
     z = encode_frames(codec, x, batch_size=ctx.params["encode"]["batch_size"])
-    write_vectors(ctx.out / "latents.parquet", meta[["clip", "split", "mirrored", "frame"]], "latent", z)
+    write_vectors(ctx.output("latents"), meta[["clip", "split", "mirrored", "frame"]], "latent", z)
     return {"frames": int(len(z)), "latent_dim": int(z.shape[1]), "dae": codec is not None}

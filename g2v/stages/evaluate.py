@@ -87,13 +87,13 @@ def load_systems(ctx, corpus: CorpusContext, clips: list[str]) -> dict[str, dict
         motions = read_system(ctx.input(stage))
         missing = [c for c in clips if c not in motions]
         if missing:
-            raise ValueError(f"evaluate: system {system} ({ctx.input(stage) / 'poses.parquet'}) has no motion "
+            raise ValueError(f"evaluate: system {system} ({ctx.input(stage, 'poses')}) has no motion "
                              f"for test clips {missing}")
         for c in clips:
             bad = ~np.isfinite(motions[c]).all(axis=(1, 2, 3))
             if bad.any():
                 raise ValueError(f"evaluate: system {system}, clip {c}: rotations are not finite from frame "
-                                 f"{int(np.argmax(bad))} ({ctx.input(stage) / 'poses.parquet'})")
+                                 f"{int(np.argmax(bad))} ({ctx.input(stage, 'poses')})")
         systems[system] = {c: motions[c] for c in clips}
     return systems
 
@@ -218,7 +218,7 @@ def _json_number(v: float) -> float | None:
 def training_curves(ctx) -> dict[str, pd.DataFrame]:
     curves = {}
     for stage in CURVE_STAGES:
-        path = ctx.input(stage) / "curve.parquet"
+        path = ctx.input(stage, "curve")
         if path.is_file():
             curves[stage] = pd.read_parquet(path)
     return curves
@@ -236,7 +236,8 @@ def make_video(ctx, corpus: CorpusContext, data: Mapping[str, SystemData], clip:
     panels = {s: data[s].positions[clip] for s in VIDEO_SYSTEMS if s in data}
     video = StickFigureVideo(panels, bones, corpus.fps, positions_joints=corpus.positions_joints,
                              words=clip_words(words, clip), title=f"{clip}, front view", seconds=seconds)
-    return write_video(video, ctx.out / "video", log=ctx.log)
+    # The stem: write_video adds .mp4, or .gif where MP4 writing fails (both declared, optional).
+    return write_video(video, ctx.output("video").with_suffix(""), log=ctx.log)
 
 
 def _video_clip(p: dict, clips: list[str]) -> str:
@@ -257,16 +258,16 @@ def run(ctx) -> dict:
     if not clips:
         raise ValueError("evaluate: the corpus has no test clips (data.test)")
     fps = corpus.fps
-    relation_path = ingest / "relation.json"
+    relation_path = ctx.input("ingest", "relation")
     relation = json.loads(relation_path.read_text()) if relation_path.is_file() else None
 
     models = TokenModels(load_frame_codec(ctx.input("dae")),
-                         load_model(ctx.input("vqvae") / "model.pt", VQVAE, VQVAEConfig), n,
-                         json.loads((ctx.input("preprocess") / "posture.json").read_text()))
+                         load_model(ctx.input("vqvae", "model"), VQVAE, VQVAEConfig), n,
+                         json.loads((ctx.input("preprocess", "posture")).read_text()))
     if models.vqvae.config.chunk_len != n:
         raise ValueError(f"evaluate: the VQ-VAE was trained on {models.vqvae.config.chunk_len}-frame chunks, "
                          f"vqvae.chunk_len is {n}")
-    extractor = load_model(ctx.input("fgd_extractor") / "model.pt", FGDExtractor, FGDExtractorConfig)
+    extractor = load_model(ctx.input("fgd_extractor", "model"), FGDExtractor, FGDExtractorConfig)
     bin_width = float(p["hist_bin_width"])
     max_values = {"velocity": float(p["hist_max_velocity"]), "acceleration": float(p["hist_max_acceleration"])}
     edges = {k: histogram_edges(bin_width, max_values[k]) for k in KINDS}
@@ -286,33 +287,33 @@ def run(ctx) -> dict:
         ctx.log(f"{s}: FGD {per_system[s]['fgd'][0]:.3f}, PPL {per_system[s]['ppl_mt'][0]:.1f}")
 
     metrics = metrics_frame(per_system)
-    metrics.to_parquet(ctx.out / "metrics.parquet", index=False)
-    histograms_frame(hists, edges).to_parquet(ctx.out / "histograms.parquet", index=False)
-    tokens_frame(data).to_parquet(ctx.out / "tokens.parquet", index=False)
+    metrics.to_parquet(ctx.output("metrics"), index=False)
+    histograms_frame(hists, edges).to_parquet(ctx.output("histograms"), index=False)
+    tokens_frame(data).to_parquet(ctx.output("tokens"), index=False)
 
     figures = {
         "velocity": plot_histograms({s: h["velocity"] for s, h in hists.items()}, edges["velocity"],
-                                    ctx.out / "velocity_histogram.png", title="Joint speed on the test clips",
+                                    ctx.output("velocity_histogram"), title="Joint speed on the test clips",
                                     xlabel="speed (cm/s)"),
         "acceleration": plot_histograms({s: h["acceleration"] for s, h in hists.items()}, edges["acceleration"],
-                                        ctx.out / "acceleration_histogram.png",
+                                        ctx.output("acceleration_histogram"),
                                         title="Joint acceleration on the test clips",
                                         xlabel="acceleration (cm/s²)"),
         "codebook": plot_codebook_usage({s: np.concatenate([data[s].tokens[c] for c in clips])
                                          for s in (GROUND_TRUTH, "proposed")},
-                                        models.codebook_size, ctx.out / "codebook_usage.png"),
+                                        models.codebook_size, ctx.output("codebook_usage")),
     }
     curves = training_curves(ctx)
     if curves:
-        figures["curves"] = plot_training_curves(curves, ctx.out / "training_curves.png")
+        figures["curves"] = plot_training_curves(curves, ctx.output("training_curves"))
     video = None
     if p["video"]:
         clip = _video_clip(p, clips)
         video = make_video(ctx, corpus, data, clip, float(p["video_seconds"]),
-                           pd.read_parquet(ingest / "words.parquet"))
+                           pd.read_parquet(ctx.input("ingest", "words")))
         ctx.log(f"video of {clip}: {video.name}")
 
-    agreement = token_agreement(pd.read_parquet(ctx.input("chunk") / "chunks.parquet"), truth.tokens)
+    agreement = token_agreement(pd.read_parquet(ctx.input("chunk", "chunks")), truth.tokens)
     ctx.log(f"ground-truth tokens agree with the chunk stage's on {100 * agreement:.1f} % of test chunks")
     info = ReportInfo(clips=clips, seconds=float(sum(len(truth.rotations[c]) for c in clips) / fps), fps=fps,
                       chunk_len=n, codebook_size=models.codebook_size, bin_width=bin_width,
@@ -324,8 +325,8 @@ def run(ctx) -> dict:
                                video=None if video is None else video.name,
                                planted=planted if relation is not None else None,
                                chosen={s: c for s, c in chosen.items() if c})
-    (ctx.out / "report.md").write_text(markdown, encoding="utf-8")
-    (ctx.out / "metrics.json").write_text(json.dumps({
+    ctx.output("report").write_text(markdown, encoding="utf-8")
+    ctx.output("metrics_json").write_text(json.dumps({
         "metrics": {s: {m: {"value": _json_number(v), "std": _json_number(sd)} for m, (v, sd) in ms.items()}
                     for s, ms in per_system.items()},
         "planted": planted if relation is not None else {},

@@ -36,7 +36,7 @@ def split_windows(meta: pd.DataFrame, positions: np.ndarray, split: str, window:
 
 def run(ctx) -> dict:
     p = ctx.params["fgd_extractor"]
-    meta, positions = read_vectors(ctx.input("preprocess") / "positions.parquet", "positions")
+    meta, positions = read_vectors(ctx.input("preprocess", "positions"), "positions")
     window, stride = int(p["window"]), int(p["stride"])
     train = split_windows(meta, positions, "train", window, stride)
     val = split_windows(meta, positions, "val", window, stride)

@@ -24,7 +24,7 @@ def run(ctx) -> dict:
                          ctx.input("translator"), fps, retrieval=g["decoder"] == "retrieval")
     if g["decoder"] not in ("vqvae", "retrieval"):
         raise ValueError(f"generate.decoder: expected vqvae or retrieval, got '{g['decoder']}'")
-    words = pd.read_parquet(ctx.input("ingest") / "words.parquet")
+    words = pd.read_parquet(ctx.input("ingest", "words"))
     T = gen.translator.config.n_chunks
     motions, token_rows = {}, []
     for i, clip in enumerate(corpus.test_clips()):
@@ -38,6 +38,6 @@ def run(ctx) -> dict:
             if start + T >= len(tokens):
                 break
     summary = write_system(ctx.out, "proposed", motions, corpus, fps)
-    pd.DataFrame(token_rows).to_parquet(ctx.out / "tokens.parquet", index=False)
+    pd.DataFrame(token_rows).to_parquet(ctx.output("tokens"), index=False)
     used = {t for r in token_rows for t in r["tokens"]}
     return {**summary, "distinct_tokens": len(used), "decoder": g["decoder"], "strategy": g["strategy"]}

@@ -23,7 +23,7 @@ import pandas as pd
 
 from g2v.corpus import PLANTED_RELATION, ClipFiles, assign_splits, corpus_root, list_clips, patterns
 from g2v.errors import InputError, ParamError
-from g2v.perclip import UNITS_FILE, corpus_specs
+from g2v.perclip import corpus_specs
 
 
 def _missing(ctx, data: dict, root: Path, c: ClipFiles) -> None:
@@ -31,10 +31,10 @@ def _missing(ctx, data: dict, root: Path, c: ClipFiles) -> None:
              f"(looked for {c.clip} under {', '.join(patterns(data, root)[1])})")
 
 
-def _link_or_copy(ctx, unit: Path, name: str, rel: str) -> None:
-    """The unit's file at the stage's path `rel`: a hard link where the file system has them (no second copy,
+def _link_or_copy(ctx, unit: Path, name: str, dst: Path) -> None:
+    """The unit's file at the stage's path `dst`: a hard link where the file system has them (no second copy,
     and its hash is the unit manifest's, checked when the unit was found), else a copy."""
-    dst = ctx.out / rel
+    rel = dst.relative_to(ctx.out).as_posix()
     try:
         os.link(unit / name, dst)
     except OSError:
@@ -101,7 +101,7 @@ def run(ctx) -> dict:
     relation = _planted_relation(root, [c.clip for c in clip_files])
     if relation is not None:
         # Evaluate reads it from here for the built-in demo and a planted corpus folder alike.
-        shutil.copyfile(root / PLANTED_RELATION, ctx.out / PLANTED_RELATION)
+        shutil.copyfile(root / PLANTED_RELATION, ctx.output("relation"))
     splits = assign_splits([c.clip for c in clip_files], data["val"], data["test"])
     for c in clip_files:  # before any clip is read, as before the clips were units
         if c.transcript is None and data["missing_transcript"] == "error":
@@ -112,14 +112,13 @@ def run(ctx) -> dict:
     hashes = {**ctx.file_hashes}
     ingest_specs, _ = corpus_specs(data, None, root, hashes=hashes)
     units = ctx.clip_units(ingest_specs)
-    (ctx.out / "motion").mkdir()
     skeletons: dict[str, dict] = {}
     clip_rows, word_tables = [], []
     for c, spec in zip(clip_files, ingest_specs):
         unit = units[c.clip]
         info = json.loads((unit / "info.json").read_text())
         skeletons.setdefault(info["skeleton"], info["skeleton_joints"])
-        _link_or_copy(ctx, unit, "motion.parquet", f"motion/{c.clip}.parquet")
+        _link_or_copy(ctx, unit, "motion.parquet", ctx.output("motion", clip=c.clip))
         words = pd.read_parquet(unit / "words.parquet")
         if c.transcript is None:
             _missing(ctx, data, root, c)
@@ -136,14 +135,14 @@ def run(ctx) -> dict:
             "fps": info["fps"], "frames": info["frames"], "duration": info["duration"],
             "skeleton": info["skeleton"], "n_words": info["n_words"],
         })
-    (ctx.out / UNITS_FILE).write_text(json.dumps({s.clip: s.key for s in ingest_specs}, indent=1))
+    ctx.output("units").write_text(json.dumps({s.clip: s.key for s in ingest_specs}, indent=1))
     clips = pd.DataFrame(clip_rows)
-    clips.to_parquet(ctx.out / "clips.parquet", index=False)
+    clips.to_parquet(ctx.output("clips"), index=False)
     words = pd.concat([w for w in word_tables if len(w)], ignore_index=True) if any(len(w) for w in word_tables) \
         else pd.DataFrame({"clip": [], "word": [], "norm": [], "start": [], "end": []})
     words = words.astype({"clip": str, "word": str, "norm": str, "start": "float64", "end": "float64"})
-    words.to_parquet(ctx.out / "words.parquet", index=False)
-    (ctx.out / "skeletons.json").write_text(json.dumps(skeletons, indent=1))
+    words.to_parquet(ctx.output("words"), index=False)
+    ctx.output("skeletons").write_text(json.dumps(skeletons, indent=1))
     counts = clips["split"].value_counts().to_dict()
     ctx.table("clips", clips[["clip", "split", "fps", "frames", "duration", "n_words"]].to_dict("records"))
     return {"clips": len(clips), "train": counts.get("train", 0), "val": counts.get("val", 0),

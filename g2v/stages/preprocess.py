@@ -28,7 +28,7 @@ from g2v.tables import write_vectors
 def run(ctx) -> dict:
     p = ctx.params["preprocess"]
     ing = ctx.input("ingest")
-    clips = pd.read_parquet(ing / "clips.parquet")
+    clips = pd.read_parquet(ctx.input("ingest", "clips"))
     fps = float(p["fps"])
 
     # Each clip's resampling, features and positions are a unit (g2v/perclip.py), keyed by its ingest unit's
@@ -66,17 +66,17 @@ def run(ctx) -> dict:
     centred = np.empty_like(features)
     for _, idx in meta.groupby("clip", sort=False).indices.items():
         centred[idx] = centre_clip(features[idx], p["posture"], window)
-    write_vectors(ctx.out / "frames.parquet", meta, "features", features, extra={"centred": centred})
-    (ctx.out / "posture.json").write_text(json.dumps({"method": p["posture"], "window_frames": window}))
+    write_vectors(ctx.output("frames"), meta, "features", features, extra={"centred": centred})
+    ctx.output("posture").write_text(json.dumps({"method": p["posture"], "window_frames": window}))
     widths = {P.shape[1] for P in pos}
     if len(widths) != 1:
         raise ValueError("clips have different sets of canonical joints; use one skeleton per corpus")
-    write_vectors(ctx.out / "positions.parquet", pd.concat(pos_rows, ignore_index=True), "positions",
+    write_vectors(ctx.output("positions"), pd.concat(pos_rows, ignore_index=True), "positions",
                   np.concatenate(pos))
-    pd.DataFrame(rows).to_parquet(ctx.out / "clips.parquet", index=False)
-    std.save(ctx.out / "standardiser.npz")
+    pd.DataFrame(rows).to_parquet(ctx.output("clips"), index=False)
+    std.save(ctx.output("standardiser"))
     first = next(iter(maps.values()))
-    (ctx.out / "joint_map.json").write_text(json.dumps({
+    ctx.output("joint_map").write_text(json.dumps({
         "maps": {sid: info["joint_map"] for sid, info in maps.items()},
         "positions_joints": first["positions_joints"]}, indent=1))
     return {"frames": int(len(meta)), "train_frames": int(train.sum()), "fps": fps,

@@ -38,8 +38,8 @@ def windows_of(table: pd.DataFrame, split: str) -> list[TranslatorWindow]:
 
 def run(ctx) -> dict:
     p = ctx.params["translator"]
-    table = pd.read_parquet(ctx.input("chunk") / "windows.parquet")
-    facts = json.loads((ctx.input("chunk") / "tokens.json").read_text())
+    table = pd.read_parquet(ctx.input("chunk", "windows"))
+    facts = json.loads((ctx.input("chunk", "tokens")).read_text())
     train, val = windows_of(table, "train"), windows_of(table, "val")
     if not train or not val:
         raise ValueError(f"translator: {len(train)} training and {len(val)} validation windows; both splits "
@@ -59,9 +59,9 @@ def run(ctx) -> dict:
         train, val, vocab, vectors, config, epochs=epochs, batch_size=p["batch_size"], lr=p["lr"],
         teacher_forcing=p["teacher_forcing"], patience=p["patience"], seed=p["seed"], device=ctx.device,
         monitor=p["monitor"], progress=ctx.show_progress,
-        targets=token_targets(np.load(ctx.input("chunk") / "token_distances.npy"), p["target_smoothing"])
+        targets=token_targets(np.load(ctx.input("chunk", "token_distances")), p["target_smoothing"])
         if p["target_smoothing"] > 0 else None)
     save_trained(ctx, model, config, curve)
-    (ctx.out / "vocab.json").write_text(json.dumps(vocab.to_dict()))
+    ctx.output("vocab").write_text(json.dumps(vocab.to_dict()))
     return {"train_windows": len(train), "val_windows": len(val), "vocab": len(vocab),
             "vectors_found": round(float(np.mean(found)), 4), **{k: float(v) for k, v in metrics.items()}}

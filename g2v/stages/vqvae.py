@@ -32,7 +32,7 @@ def training_chunk_count(meta, n: int) -> int:
 
 def run(ctx) -> dict:
     p = ctx.params["vqvae"]
-    meta, z = read_vectors(ctx.input("encode") / "latents.parquet", "latent")
+    meta, z = read_vectors(ctx.input("encode", "latents"), "latent")
     n = p["chunk_len"]
     N = training_chunk_count(meta, n)
     stride = sizing.resolve(ctx, "vqvae", "stride", p["stride"], sizing.chunk_stride(N, n, "vqvae"))

@@ -95,6 +95,6 @@ def fit(build: Callable[[], nn.Module],
 def save_trained(ctx, model: nn.Module, config, curve: pd.DataFrame) -> None:
     """What every training stage writes of its model: model.pt, curve.parquet, and the curve as a table for
     the Prefect UI (and the manifest)."""
-    save_model(ctx.out / "model.pt", model, config)
-    curve.to_parquet(ctx.out / "curve.parquet", index=False)
+    save_model(ctx.output("model"), model, config)
+    curve.to_parquet(ctx.output("curve"), index=False)
     ctx.table("curve", curve.round(6).to_dict("records"))
