@@ -42,7 +42,8 @@ from g2v.engine.session import open_plan  # noqa: E402
 from g2v.engine.store import read_manifest  # noqa: E402
 from g2v.models.vqvae import VQVAE, VQVAEConfig  # noqa: E402
 from g2v import sizing  # noqa: E402
-from g2v.stages.vqvae import clip_chunks, training_chunk_count  # noqa: E402
+from g2v.sizing import training_chunk_count  # noqa: E402
+from g2v.stages.vqvae import clip_chunks  # noqa: E402
 from g2v.tables import read_vectors  # noqa: E402
 from g2v.models.batches import iterate_minibatches  # noqa: E402
 from g2v.train.common import seed_everything  # noqa: E402

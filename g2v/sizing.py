@@ -84,3 +84,9 @@ def resolve(ctx: Any, section: str, key: str, value: Any, choose: tuple[int, str
         return int(value)
     chosen, rule = choose
     return ctx.choose(f"{section}.{key}", int(chosen), rule)
+
+
+def training_chunk_count(meta, n: int) -> int:
+    """N of the rules above: non-overlapping n-frame chunks of the training clips (mirrored copies not counted)."""
+    own = meta[(meta["split"] == "train") & ~meta["mirrored"].astype(bool)]
+    return int(sum(len(rows) // n for _, rows in own.groupby("clip").indices.items()))

@@ -105,6 +105,26 @@ def test_editing_a_helper_changes_exactly_the_keys_of_stages_that_import_it(tmp_
     assert "ingest" not in changed and "dae" in changed
 
 
+@pytest.mark.parametrize("edited", ["g2v/metrics/kinematic.py", "g2v/metrics/fgd.py", "g2v/report/plots.py"])
+def test_editing_an_evaluation_only_module_reruns_evaluate_alone(edited, tmp_path, monkeypatch):
+    """The jerk metric, FGD and the report are evaluation's: an edit to them must not retrain the translator
+    (which reports BLEU-4 from g2v/metrics/bleu.py, a module that imports no other metric)."""
+    copy = tmp_path / "project"
+    shutil.copytree(codehash.ROOT / "g2v", copy / "g2v", ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(codehash, "ROOT", copy)
+    codehash.module_file.cache_clear()
+    try:
+        params = P.load_params(TINY)
+        store = Store(tmp_path / "store")
+        before = build_plan(params, store)
+        (copy / edited).write_text((copy / edited).read_text() + "\n# an edit\n")
+        after = build_plan(params, store)
+    finally:
+        monkeypatch.undo()
+        codehash.module_file.cache_clear()
+    assert {n for n in before.stages if before.key(n) != after.key(n)} == {"evaluate"}
+
+
 # --- the store -----------------------------------------------------------------------------------------------
 def test_fresh_store_runs_everything_then_nothing(built_store):
     plan = open_plan(TINY, [], built_store)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import sacrebleu
 
-from g2v.metrics.tokens import (bleu4, diversity, mean_bleu4, perplexity, token_histogram)
+from g2v.metrics.bleu import bleu4, mean_bleu4
+from g2v.metrics.tokens import diversity, perplexity, token_histogram
 
 
 def test_token_histogram_counts_and_flattens():

@@ -24,7 +24,6 @@ import torch
 from g2v import sizing
 from g2v.models.checkpoint import load_model
 from g2v.models.vqvae import VQVAE, VQVAEConfig, tokenize
-from g2v.stages.vqvae import training_chunk_count
 from g2v.tables import clip_rows, read_vectors
 from g2v.text.timing import ClipWords, source_clip
 
@@ -39,7 +38,7 @@ def run(ctx) -> dict:
         raise ValueError(f"chunk.window_frames ({W}) must be a multiple of vqvae.chunk_len ({n})")
     meta, z = read_vectors(ctx.input("encode", "latents"), "latent")
     stride = sizing.resolve(ctx, "chunk", "window_stride", c["window_stride"],
-                            sizing.chunk_stride(training_chunk_count(meta, n), n, "chunk",
+                            sizing.chunk_stride(sizing.training_chunk_count(meta, n), n, "chunk",
                                                 min_frames=max(1, round(fps / 4))))
     words = pd.read_parquet(ctx.input("ingest", "words"))
     by_clip = {clip: ClipWords.from_table(rows) for clip, rows in words.groupby("clip")}

@@ -37,7 +37,8 @@ from g2v.demo.relation import planted_rate
 from g2v.metrics.fgd import fgd
 from g2v.metrics.kinematic import (acceleration_histogram, average_acceleration, average_jerk, hellinger,
                                    histogram_edges, over_sequences, velocity_histogram)
-from g2v.metrics.tokens import diversity, mean_bleu4, perplexity, token_histogram
+from g2v.metrics.bleu import mean_bleu4
+from g2v.metrics.tokens import diversity, perplexity, token_histogram
 from g2v.motion.canonical import canonical_positions, features_from_rotations
 from g2v.motion.posture import centre_clip
 from g2v.models.checkpoint import load_model

@@ -24,17 +24,11 @@ def clip_chunks(meta, z: np.ndarray, split: str, n: int, stride: int) -> np.ndar
     return np.concatenate(out) if out else np.zeros((0, n, z.shape[1]), np.float32)
 
 
-def training_chunk_count(meta, n: int) -> int:
-    """N of g2v/sizing.py: non-overlapping n-frame chunks of the training clips (mirrored copies not counted)."""
-    own = meta[(meta["split"] == "train") & ~meta["mirrored"].astype(bool)]
-    return int(sum(len(rows) // n for _, rows in own.groupby("clip").indices.items()))
-
-
 def run(ctx) -> dict:
     p = ctx.params["vqvae"]
     meta, z = read_vectors(ctx.input("encode", "latents"), "latent")
     n = p["chunk_len"]
-    N = training_chunk_count(meta, n)
+    N = sizing.training_chunk_count(meta, n)
     stride = sizing.resolve(ctx, "vqvae", "stride", p["stride"], sizing.chunk_stride(N, n, "vqvae"))
     train = clip_chunks(meta, z, "train", n, stride)
     val = clip_chunks(meta, z, "val", n, stride)

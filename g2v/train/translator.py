@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from g2v.metrics.tokens import mean_bleu4
+from g2v.metrics.bleu import mean_bleu4
 from g2v.models.batches import iterate_minibatches
 from g2v.models.translation import WindowTensors, as_window, encode_windows
 from g2v.models.translator import Translator, TranslatorConfig
