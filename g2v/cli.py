@@ -47,7 +47,7 @@ def cmd_run(args) -> int:
         return 0
     from g2v.engine.prefect_env import configure
     plan.store.ensure()  # Prefect's home goes inside: the store (and its marker) must exist first
-    configure(plan.store.root / ".prefect")
+    configure(plan.store.prefect_home)
     from flows.full_pipeline import full_pipeline
     # Claimed from now, not only once the flow starts: Prefect's start-up takes seconds, in which a gc could
     # remove what this run is about to reuse.
@@ -233,7 +233,8 @@ def cmd_generate(args) -> int:
     plan = _open(args)
     words, starts, ends, duration = _utterance(args, plan)
 
-    from g2v.generation import Generator, resolve_models, utterance_to_bvh
+    from g2v.engine.lineage import resolve_models
+    from g2v.generation import Generator, utterance_to_bvh
     from g2v.systems import load_corpus_context
     import torch
     # One utterance is a chain of tiny GRU steps: a second thread only adds hand-offs (bench/generate.py

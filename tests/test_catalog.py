@@ -95,3 +95,14 @@ def test_every_file_name_in_the_code_is_in_the_catalog():
                     and node.value not in declared | NOT_STAGE_FILES:
                 unknown.append(f"{path.relative_to(ROOT)}:{node.lineno}: {node.value}")
     assert not unknown, "files no stage declares in g2v/pipeline.py WRITES:\n" + "\n".join(unknown)
+
+
+def test_only_the_engine_knows_the_store_layout():
+    """Folders under a store's root, manifests and `latest` links are the engine's (g2v/engine/): domain code,
+    the CLI and the services ask the Store (path, find, upstream, latest), so a store elsewhere (another
+    layout, a remote one) changes g2v/engine/ alone."""
+    layout = re.compile(r"store\.root\s*/|\.root\s*/\s*(stage|name)\b|\"manifest\.json\"")
+    found = [f"{p.relative_to(ROOT)}:{i}: {line.strip()}"
+             for p in sorted((ROOT / "g2v").rglob("*.py")) if "engine" not in p.parts
+             for i, line in enumerate(p.read_text().splitlines(), 1) if layout.search(line)]
+    assert not found, "\n".join(found)

@@ -97,7 +97,7 @@ def test_a_stage_never_reads_a_damaged_input(store_copy):
 
 
 def test_generate_refuses_models_behind_damaged_data(store_copy):
-    from g2v.generation import resolve_models
+    from g2v.engine.lineage import resolve_models
 
     plan = open_plan(TINY, [], store_copy)
     skeletons = plan.store.path("ingest", plan.key("ingest")) / "skeletons.json"

@@ -7,6 +7,7 @@ that a later run would take for finished work.
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import sys
 import time
@@ -58,6 +59,19 @@ class StageContext:
         self.units_ran.extend(ran)
         self.units_total += len(specs)
         return paths
+
+    def link_from_unit(self, unit: Path, name: str, dst: Path) -> None:
+        """A clip unit's file `name` at this stage's path `dst`: a hard link where the file system has them (no
+        second copy, and its hash is the unit manifest's, checked when the unit was found), else a copy."""
+        try:
+            os.link(unit / name, dst)
+        except OSError:
+            shutil.copyfile(unit / name, dst)
+            return
+        st = dst.stat()
+        entry = next((f for f in (read_manifest(unit) or {}).get("files", []) if f["path"] == name), None)
+        if entry is not None:
+            self.linked[dst.relative_to(self.out).as_posix()] = {**entry, "ino": st.st_ino, "dev": st.st_dev}
 
     def input(self, name: str, output: str | None = None, **fields: str) -> Path:
         """An input stage's artifact folder, or with `output` one of its files by its catalog name

@@ -61,6 +61,11 @@ class Store:
         return self.root / ".cache"
 
     @property
+    def prefect_home(self) -> Path:
+        """PREFECT_HOME for runs on this store (g2v/engine/prefect_env.py): Prefect's state stays with it."""
+        return self.root / ".prefect"
+
+    @property
     def damaged_dir(self) -> Path:
         return self.root / ".damaged"
 
@@ -141,6 +146,34 @@ class Store:
     def latest_manifest(self, stage: str) -> dict | None:
         link = self.latest(stage)
         return read_manifest(link) if link.exists() else None
+
+    def find(self, stage: str, prefix: str) -> Path | None:
+        """The one complete artifact of `stage` whose key starts with `prefix`; None for none or several."""
+        folder = self.root / stage
+        hits = [p for p in folder.glob(prefix[:KEY_CHARS] + "*") if self.check_dir(p).ok] if folder.is_dir() else []
+        return hits[0] if len(hits) == 1 else None
+
+    def upstream(self, stage: str, key: str) -> dict[str, Path]:
+        """The artifact (stage, key) and every artifact behind it, by the input keys their manifests record:
+        stage -> its folder. Each must still match its content hashes (FileNotFoundError naming the first that
+        does not), so nothing is ever read from behind a damaged artifact."""
+        verdict = self.check(stage, key)
+        if not verdict.ok:
+            raise FileNotFoundError(f"{stage} artifact {key[:8]}: {verdict.reason}; rerun the pipeline")
+        found = {stage: self.path(stage, key)}
+        todo = [stage]
+        while todo:
+            below = todo.pop()
+            for name, k in (read_manifest(found[below]) or {}).get("inputs", {}).items():
+                if name in found:
+                    continue
+                verdict = self.check(name, k)
+                if not verdict.ok:
+                    raise FileNotFoundError(f"{name} artifact {k[:8]} behind {stage} {key[:8]}: {verdict.reason}; "
+                                            "rerun the pipeline")
+                found[name] = self.path(name, k)
+                todo.append(name)
+        return found
 
     def stored(self) -> Iterator[tuple[str, Path]]:
         """(stage, directory) of every artifact: `<stage>/<16 hex digits>/`, nothing else."""

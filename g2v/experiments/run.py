@@ -262,7 +262,7 @@ class ExperimentRun:
             elif todo:
                 from g2v.engine.prefect_env import configure
                 self.store.ensure()  # Prefect's home goes inside the store, which must exist first
-                configure(self.store.root / ".prefect")  # before Prefect is first imported
+                configure(self.store.prefect_home)  # before Prefect is first imported
                 from flows.experiment import run_parallel
                 run_parallel(self.folder.name, todo, workers,
                              lambda pp: self.finish_point(pp, run_in_child(pp, workers)))

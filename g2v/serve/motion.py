@@ -31,7 +31,8 @@ import numpy as np
 import pandas as pd
 
 from g2v.errors import ParamError
-from g2v.generation import Generator, reference_clip, resolve_models, timed_words, transcript_duration
+from g2v.engine.lineage import resolve_models
+from g2v.generation import Generator, reference_clip, timed_words, transcript_duration
 from g2v.motion.bvh import write_bvh
 from g2v.motion.canonical import rotations_from_features
 from g2v.motion.quaternion import quaternions

@@ -15,7 +15,6 @@ Writes: clips.parquet   clip, split, motion_file, motion_sha256, transcript_file
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
@@ -29,21 +28,6 @@ from g2v.perclip import corpus_specs
 def _missing(ctx, data: dict, root: Path, c: ClipFiles) -> None:
     _problem(ctx, data["missing_transcript"], str(c.motion), "no transcript for this clip "
              f"(looked for {c.clip} under {', '.join(patterns(data, root)[1])})")
-
-
-def _link_or_copy(ctx, unit: Path, name: str, dst: Path) -> None:
-    """The unit's file at the stage's path `dst`: a hard link where the file system has them (no second copy,
-    and its hash is the unit manifest's, checked when the unit was found), else a copy."""
-    rel = dst.relative_to(ctx.out).as_posix()
-    try:
-        os.link(unit / name, dst)
-    except OSError:
-        shutil.copyfile(unit / name, dst)
-        return
-    st = dst.stat()
-    entry = next((f for f in json.loads((unit / "manifest.json").read_text())["files"] if f["path"] == name), None)
-    if entry is not None:
-        ctx.linked[rel] = {**entry, "ino": st.st_ino, "dev": st.st_dev}
 
 
 def _problem(ctx, policy: str, what: str, message: str) -> None:
@@ -118,7 +102,7 @@ def run(ctx) -> dict:
         unit = units[c.clip]
         info = json.loads((unit / "info.json").read_text())
         skeletons.setdefault(info["skeleton"], info["skeleton_joints"])
-        _link_or_copy(ctx, unit, "motion.parquet", ctx.output("motion", clip=c.clip))
+        ctx.link_from_unit(unit, "motion.parquet", ctx.output("motion", clip=c.clip))
         words = pd.read_parquet(unit / "words.parquet")
         if c.transcript is None:
             _missing(ctx, data, root, c)
