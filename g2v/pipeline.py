@@ -221,12 +221,6 @@ def stage(name: str) -> Stage:
         raise KeyError(f"unknown stage '{name}'{hint}") from None
 
 
-def implemented() -> tuple[Stage, ...]:
-    """Stages whose implementation module exists (the DAG grows issue by issue)."""
-    from importlib.util import find_spec
-    return tuple(s for s in STAGES if find_spec(s.module) is not None)
-
-
 def ancestors(name: str, stages: tuple[Stage, ...] = STAGES) -> list[str]:
     by = {s.name: s for s in stages}
     seen: list[str] = []

@@ -11,7 +11,7 @@ from prefect.cache_policies import NO_CACHE
 
 from g2v import pipeline
 from g2v.engine.plan import Plan
-from g2v.engine.runner import StageResult, execute, format_result
+from g2v.engine.runner import StageResult, format_result, run_stage
 
 
 def _artifact_key(stage: str, name: str) -> str:
@@ -21,8 +21,7 @@ def _artifact_key(stage: str, name: str) -> str:
 def _make_task(name: str):
     @task(name=name, cache_policy=NO_CACHE, retries=0, log_prints=False)
     def stage_task(plan: Plan, force: bool = False) -> StageResult:
-        result = execute(plan, name, force=force)
-        plan.store.set_latest(name, result.key)
+        result = run_stage(plan, name, force=force)
         print(format_result(result), flush=True)
         for table_name, rows in result.tables:
             if rows:
@@ -71,8 +70,7 @@ def stage_on_worker(params: dict, store: str, name: str, key: str, force: bool =
     if plan.key(name) != key:
         raise RuntimeError(f"stage {name}: this worker computes key {plan.key(name)[:8]}, the flow planned "
                            f"{key[:8]}: its code or files differ from the flow's")
-    result = execute(plan, name, force=force, slots=_slots_here())
-    plan.store.set_latest(name, result.key)
+    result = run_stage(plan, name, force=force, slots=_slots_here())
     print(format_result(result), flush=True)
     return {"stage": name, "key": result.key, "status": result.status, "seconds": result.seconds,
             "path": str(result.path)}

@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 
 from g2v import params as P
+from g2v import pipeline
 from g2v.engine import codehash
-from g2v.engine.plan import available_stages, build_plan, status
+from g2v.engine.plan import build_plan, status
 from g2v.engine.runner import run_stages
 from g2v.engine.session import open_plan
 from g2v.engine.store import Store
@@ -34,7 +35,7 @@ STAGE_PARAM = {
     "fgd_extractor": "fgd_extractor.seed=1",
     "evaluate": "evaluate.hist_bin_width=0.5",
 }
-STAGES = [s.name for s in available_stages()]
+STAGES = [s.name for s in pipeline.STAGES]
 
 
 def _stale(plan) -> list[str]:
@@ -70,7 +71,7 @@ def test_params_file_unknown_section(tmp_path):
 
 def test_every_stage_section_exists():
     defaults = P.load_defaults()
-    for s in available_stages():
+    for s in pipeline.STAGES:
         for d in s.params:
             P.get(defaults, d)
 
@@ -103,6 +104,14 @@ def test_editing_a_helper_changes_exactly_the_keys_of_stages_that_import_it(tmp_
     users = {n for n in before.stages if "g2v/train/common.py" in before.stages[n].code_files}
     assert changed == users | ({d for u in users for d in descendants(u)} & set(before.stages))
     assert "ingest" not in changed and "dae" in changed
+
+
+def test_a_mistyped_stage_module_fails_the_plan_naming_it(tmp_path, monkeypatch):
+    from dataclasses import replace
+    monkeypatch.setattr(pipeline, "STAGES", tuple(replace(s, module="g2v.stages.dea") if s.name == "dae" else s
+                                                  for s in pipeline.STAGES))
+    with pytest.raises(ValueError, match=r"stage dae: its module g2v\.stages\.dea .* does not exist"):
+        build_plan(P.load_params(TINY), Store(tmp_path / "store"))
 
 
 @pytest.mark.parametrize("edited", ["g2v/metrics/kinematic.py", "g2v/metrics/fgd.py", "g2v/report/plots.py"])

@@ -85,11 +85,9 @@ def raw_files(stage: pipeline.Stage, params: dict, hasher: FileHasher) -> dict[s
 
 
 def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
-    stages = available_stages()
+    stages = pipeline.STAGES
     if until is not None:
         pipeline.stage(until)  # a clear error for an unknown name
-        if until not in {s.name for s in stages}:
-            raise KeyError(f"stage '{until}' is not implemented yet")
         keep = set(pipeline.ancestors(until, stages)) | {until}
         stages = tuple(s for s in stages if s.name in keep)
     store.check_own()
@@ -97,6 +95,9 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
     codehash.load_import_cache(store.cache_dir / "imports.json")
     planned: dict[str, StagePlan] = {}
     for s in stages:
+        if codehash.module_file(s.module) is None:
+            # A mistyped module would hash as no code at all, and fail only when the stage came to run.
+            raise ValueError(f"stage {s.name}: its module {s.module} (g2v/pipeline.py) does not exist")
         flat, nested = _declared(params, s.params)
         files = code_files(s.module)
         chash = code_hash(files)
@@ -112,17 +113,6 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
         hasher.save()
         codehash.save_import_cache(store.cache_dir / "imports.json")
     return Plan(params, store, planned)
-
-
-def available_stages() -> tuple[pipeline.Stage, ...]:
-    """Implemented stages whose inputs are all implemented, in DAG order."""
-    have: list[pipeline.Stage] = []
-    names: set[str] = set()
-    for s in pipeline.implemented():
-        if all(i in names for i in s.inputs):
-            have.append(s)
-            names.add(s.name)
-    return tuple(have)
 
 
 def _short(v: Any) -> str:

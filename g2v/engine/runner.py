@@ -210,6 +210,14 @@ def execute(plan: Plan, name: str, force: bool = False,
     return StageResult(name, sp.key, "ran", time.perf_counter() - t0, final, ctx.tables, ctx.markdown)
 
 
+def run_stage(plan: Plan, name: str, force: bool = False, slots: int = 1) -> StageResult:
+    """execute, then point artifacts/latest/<stage> at the artifact: what every way of running a stage does
+    (run_stages, the Prefect tasks, the Dask tasks)."""
+    result = execute(plan, name, force=force, slots=slots)
+    plan.store.set_latest(name, result.key)
+    return result
+
+
 def run_stages(plan: Plan, force: Iterable[str] = (), report: Callable[[StageResult], None] | None = None
                ) -> list[StageResult]:
     """All stages in DAG order without Prefect (tests, experiments, and the nothing-to-do path of the CLI),
@@ -217,8 +225,7 @@ def run_stages(plan: Plan, force: Iterable[str] = (), report: Callable[[StageRes
     results = []
     with plan.store.claim(plan.artifacts):
         for name in plan.order:
-            r = execute(plan, name, force=name in set(force))
-            plan.store.set_latest(name, r.key)
+            r = run_stage(plan, name, force=name in set(force))
             results.append(r)
             if report:
                 report(r)
