@@ -11,16 +11,15 @@ import sys
 import time
 from pathlib import Path
 
+from g2v.cli_args import plan_args
 from g2v.errors import InputError, ParamError
 
 
-def _plan_args(p: argparse.ArgumentParser, until: bool = True) -> None:
-    p.add_argument("--params", metavar="FILE", help="params file (default: ./params.yaml, else the defaults)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override one param (repeatable)")
-    p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
-    if until:
-        p.add_argument("--until", metavar="STAGE", help="stop after STAGE (and what it needs)")
+def _run_points_on_prefect(name: str, points: list, workers: int, run_point) -> None:
+    """`g2v experiment --workers N`: the points through the Prefect flow of flows/experiment.py. Passed in from
+    here so that g2v/experiments/ (Prefect-free) never imports flows/."""
+    from flows.experiment import run_parallel
+    run_parallel(name, points, workers, run_point)
 
 
 def _open(args):
@@ -286,13 +285,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run the full-pipeline flow (cached stages are reused)")
     p.add_argument("flow", help="full-pipeline")
-    _plan_args(p)
+    plan_args(p)
     p.add_argument("--force", action="append", default=[], metavar="STAGE",
                    help="recompute STAGE even if its artifact exists (repeatable)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("status", help="which stages are up to date, and why not")
-    _plan_args(p)
+    plan_args(p)
     p.add_argument("--json", action="store_true", help="one JSON object")
     p.set_defaults(func=cmd_status)
 
@@ -301,18 +300,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_dag)
 
     p = sub.add_parser("artifacts", help="what is stored, per stage")
-    _plan_args(p)
+    plan_args(p)
     p.set_defaults(func=cmd_artifacts)
 
     p = sub.add_parser("show", help="a stage's artifact: path, tables, schemas, first rows")
     p.add_argument("stage")
-    _plan_args(p)
+    plan_args(p)
     p.add_argument("--rows", type=int, default=5)
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("gc", help="remove artifacts the current params no longer reach")
     # No --until: gc keeps what the full DAG of the current params needs, or it would empty the store.
-    _plan_args(p, until=False)
+    plan_args(p, until=False)
     p.add_argument("--yes", action="store_true", help="really delete")
     p.set_defaults(func=cmd_gc)
 
@@ -328,7 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="transcript format (default: auto)")
     p.add_argument("--out", required=True, help="BVH file to write")
     p.add_argument("--key", help="a translator or generate artifact key (prefix); default: the last run's")
-    _plan_args(p)
+    plan_args(p)
     p.set_defaults(func=cmd_generate)
 
     from g2v.serve.server import DEFAULT_HOST, DEFAULT_MAX_SECONDS, DEFAULT_PORT
@@ -352,11 +351,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("report", help="the last evaluation's table and where its report is")
-    _plan_args(p)
+    plan_args(p)
     p.set_defaults(func=cmd_report)
 
     from g2v.experiments.cli import register
-    register(sub)
+    register(sub, parallel=_run_points_on_prefect)
     return parser
 
 

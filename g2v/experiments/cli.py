@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 
+from g2v.cli_args import plan_args
 from g2v.errors import ParamError
 
 DEFAULT_ROOT = "experiments"
@@ -27,11 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                 + ", ".join(PRESETS))
     p.add_argument("--grid", action="append", default=[], metavar="SECTION.KEY=V1,V2,...",
                    help="vary one param over these values (repeatable: the points are the product)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override one param for every point (repeatable)")
-    p.add_argument("--params", metavar="FILE", help="params file (default: ./params.yaml, else the defaults)")
-    p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
-    p.add_argument("--until", metavar="STAGE", help="run every point only up to STAGE (and what it needs)")
+    plan_args(p, set_help="override one param for every point (repeatable)",
+              until_help="run every point only up to STAGE (and what it needs)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="run N points at a time through Prefect (default: one after another, no Prefect)")
     p.add_argument("--list", action="store_true", help="print the points and which are done; run nothing")
@@ -40,11 +38,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="replace NAME's stored definition and results (the store keeps every artifact)")
 
 
-def register(subparsers) -> argparse.ArgumentParser:
+def register(subparsers, parallel=None) -> argparse.ArgumentParser:
+    """`parallel`: what runs the points with --workers (the CLI passes the Prefect flow's runner)."""
     p = subparsers.add_parser("experiment", help="run the pipeline over a grid of params or a preset "
                                                  "(table2, table3), sharing cached stages")
     add_arguments(p)
-    p.set_defaults(func=cmd_experiment)
+    p.set_defaults(func=lambda args: cmd_experiment(args, parallel))
     return p
 
 
@@ -81,7 +80,7 @@ def definition_from_args(args):
     return folder, stored
 
 
-def cmd_experiment(args) -> int:
+def cmd_experiment(args, parallel=None) -> int:
     from g2v.engine.session import default_store
     from g2v.engine.store import Store
     from g2v.experiments.presets import PRESETS
@@ -103,5 +102,5 @@ def cmd_experiment(args) -> int:
         mode = f"{args.workers} at a time through Prefect" if args.workers else "one after another, no Prefect"
         print(f"experiment {folder.name}: {len(experiment.points)} points, {mode}; store {store.root}",
               flush=True)
-        failed = experiment.run(args.workers)
+        failed = experiment.run(args.workers, parallel)
     return 1 if failed else 0

@@ -245,8 +245,10 @@ class ExperimentRun:
                         f"Experiment {self.folder.name}", self.note)
 
     # --- running -------------------------------------------------------------------------------------------
-    def run(self, workers: int | None = None) -> int:
-        """Runs every point not yet done; returns the number of failed points."""
+    def run(self, workers: int | None = None, parallel: Callable | None = None) -> int:
+        """Runs every point not yet done; returns the number of failed points. With `workers`, `parallel`
+        runs them (name, points, workers, run_point): the CLI passes in the Prefect flow of flows/experiment.py,
+        so this Prefect-free package never imports flows/."""
         t0 = time.perf_counter()
         started = now_iso()
         todo = []
@@ -260,12 +262,13 @@ class ExperimentRun:
                 for pp in todo:
                     self.finish_point(pp, run_in_process(pp))
             elif todo:
+                if parallel is None:
+                    raise ValueError("running points in parallel needs a runner (g2v experiment --workers)")
                 from g2v.engine.prefect_env import configure
                 self.store.ensure()  # Prefect's home goes inside the store, which must exist first
                 configure(self.store.prefect_home)  # before Prefect is first imported
-                from flows.experiment import run_parallel
-                run_parallel(self.folder.name, todo, workers,
-                             lambda pp: self.finish_point(pp, run_in_child(pp, workers)))
+                parallel(self.folder.name, todo, workers,
+                         lambda pp: self.finish_point(pp, run_in_child(pp, workers)))
         finally:
             wall = time.perf_counter() - t0
             with self._lock:
