@@ -99,7 +99,7 @@ generate:
   temperature: 1.0
   top_k: 0
   decoder: retrieval         # retrieval (released code: a real training chunk per token) | vqvae (Algorithm 1)
-  boundary_frames: 4         # frames blended across each chunk boundary
+  boundary_frames: 2         # frames blended either side of each chunk seam (4 erased quick gestures: tests/test_demo.py)
   savgol_window: 9           # Savitzky-Golay window (frames, odd; 0 = off)
   savgol_order: 3
   speaking_rate: 2.5         # words per second for `g2v generate --text` without timings

@@ -20,6 +20,8 @@ from g2v.demo.specs import SPECS, get_spec
 from g2v.errors import ParamError
 from g2v.motion.bvh import read_bvh
 from g2v.motion.skeleton import CANONICAL_JOINTS, guess_joint_map, resolve_joint_map
+from g2v.motion.smooth import smooth_rotations
+from g2v.params import load_defaults
 from g2v.text.normalise import normalise_word
 from g2v.text.transcripts import read_transcript
 
@@ -558,6 +560,18 @@ def test_planted_rate_on_ground_truth_is_one(corpus, ground_truth):
     assert part["rate"] >= 0.95
     with pytest.raises(ValueError, match="no motion"):
         planted_rate({}, relation, FPS, clips=["TestSeq001"])
+
+
+def test_the_default_seam_smoothing_keeps_the_ground_truths_gestures(corpus, ground_truth):
+    """Generation blends every chunk seam, then smooths. Applied to the ground truth on the same 20-frame grid,
+    the defaults must leave each planted gesture recognisable: they are there to hide seams, not to take out
+    quick motion. Blending 4 frames either side of each seam (9 of every 20 frames redrawn) erased a quarter
+    of the demo's nods."""
+    p = load_defaults()
+    g, n = p["generate"], p["vqvae"]["chunk_len"]
+    smoothed = {clip: smooth_rotations(R, n, g["boundary_frames"], g["savgol_window"], g["savgol_order"])
+                for clip, R in ground_truth.items()}
+    assert min(planted_rate(smoothed, corpus.relation, FPS)["per_gesture"].values()) >= 0.95
 
 
 def test_detector_works_at_another_model_fps(corpus):
