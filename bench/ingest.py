@@ -33,7 +33,9 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from g2v.motion.bvh import Joint, Skeleton, read_bvh, write_bvh  # noqa: E402
+from g2v.motion.bvh.read import read_bvh  # noqa: E402
+from g2v.motion.bvh.types import Joint, Skeleton  # noqa: E402
+from g2v.motion.bvh.write import write_bvh  # noqa: E402
 from g2v.motion.canonical import features_from_rotations  # noqa: E402
 from g2v.motion.resample import resample_rotations  # noqa: E402
 from g2v.motion.rotations import euler_to_matrix, project_to_so3  # noqa: E402

@@ -83,7 +83,7 @@ def main() -> None:
         with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
                           dashboard_address=None, silence_logs=40) as cluster, Client(cluster) as client:
             # The workers import the code before the clock, as a long-lived cluster has.
-            client.run(lambda: __import__("g2v.engine.units") and __import__("g2v.motion.bvh")
+            client.run(lambda: __import__("g2v.engine.units") and __import__("g2v.motion.bvh.read")
                        and __import__("g2v.text.transcripts") and __import__("g2v.motion.canonical")
                        and __import__("g2v.perclip").perclip.unit_code())
             store_b = tmp / "b"

@@ -167,7 +167,7 @@ def utterance_motion(gen: Generator, words: list[str], starts: list[float], ends
 def utterance_to_bvh(gen: Generator, corpus, words: list[str], starts: list[float], ends: list[float],
                      duration: float, out: Path, params: dict, clip: str | None = None) -> dict:
     """One utterance -> a BVH in the corpus skeleton (that of `clip`, by default the first test clip)."""
-    from g2v.motion.bvh import write_bvh
+    from g2v.motion.bvh.write import write_bvh
     from g2v.systems import bvh_values
 
     clip = clip or reference_clip(corpus)

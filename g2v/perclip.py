@@ -137,7 +137,7 @@ def run_ingest_clip(spec: UnitSpec, out: Path) -> dict:
     the clip's fps, frames, duration, skeleton (id and joints) and words' extent."""
     import pandas as pd
 
-    from g2v.motion.bvh import read_bvh
+    from g2v.motion.bvh.read import read_bvh
     from g2v.motion.table import skeleton_id, skeleton_to_dict, write_motion_table
     from g2v.text.transcripts import read_transcript, words_table
 

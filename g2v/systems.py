@@ -23,7 +23,9 @@ import numpy as np
 import pandas as pd
 
 from g2v.errors import InputError
-from g2v.motion.bvh import Skeleton, values_from_rotations, write_bvh
+from g2v.motion.bvh.types import Skeleton
+from g2v.motion.bvh.values import values_from_rotations
+from g2v.motion.bvh.write import write_bvh
 from g2v.motion.canonical import FEATURE_DIM, features_from_rotations, rotations_from_features
 from g2v.motion.rotations import project_to_so3
 from g2v.motion.skeleton import (CANONICAL_JOINTS, JointMap, MissingJointWarning, resolve_joint_map,

@@ -11,7 +11,7 @@ import torch
 
 from g2v.errors import ParamError
 from g2v.models.bt import BT, BTConfig
-from g2v.motion.bvh import read_bvh
+from g2v.motion.bvh.read import read_bvh
 from g2v.stages.baseline_bt import bt_config, clip_motion, clip_words, split_samples
 from g2v.systems import load_corpus_context, read_system
 from g2v.tables import read_vectors

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from g2v.motion.bvh import Joint, Skeleton, read_bvh, write_bvh
+from g2v.motion.bvh.read import read_bvh
+from g2v.motion.bvh.types import Joint, Skeleton
+from g2v.motion.bvh.write import write_bvh
 from g2v.motion.kinematics import forward_kinematics
 from g2v.motion.rotations import ORDERS
 

@@ -6,9 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import g2v.motion.bvh as bvh
+import g2v.motion.bvh.fast as bvh_fast
+import g2v.motion.bvh.read as bvh_read
 from g2v.errors import InputError
-from g2v.motion.bvh import Joint, Skeleton, parse_bvh_text, read_bvh, values_from_rotations, write_bvh
+from g2v.motion.bvh.careful import parse_values_careful
+from g2v.motion.bvh.read import parse_bvh_text, read_bvh
+from g2v.motion.bvh.types import Joint, Skeleton
+from g2v.motion.bvh.values import values_from_rotations
+from g2v.motion.bvh.write import write_bvh
 from g2v.motion.rotations import euler_to_matrix
 from conftest import SHARED_DATA
 
@@ -106,7 +111,7 @@ def test_fast_and_careful_parsers_agree(cmu_path):
     m = read_bvh(cmu_path)
     start = data.index(b"Frame Time:")
     start = data.index(b"\n", start) + 1
-    careful = bvh._parse_values_careful(data, start, 1, 75, 96, str(cmu_path))
+    careful = parse_values_careful(data, start, 1, 75, 96, str(cmu_path))
     np.testing.assert_array_equal(careful, m.values)
 
 
@@ -176,7 +181,7 @@ def test_values_are_writable_and_crlf_errors_count_lines(tmp_path):
 def test_trailing_spaces_and_exponents_take_the_fast_path(tmp_path, monkeypatch):
     text = SMALL.replace("1.5 -2.5 3.5", "1.5e0 -2.5 .35E1").replace(" 6.0\n", " 6.0 \n").replace(" 6.1\n", " 6.1 \n")
     careful_calls = []
-    monkeypatch.setattr(bvh, "_parse_values_careful", lambda *a: careful_calls.append(a))
+    monkeypatch.setattr(bvh_read, "parse_values_careful", lambda *a: careful_calls.append(a))
     m = read_bvh(_write(tmp_path, text))
     np.testing.assert_array_equal(m.values, SMALL_VALUES)
     assert careful_calls == []
@@ -192,7 +197,7 @@ def test_many_pieces_mixing_clean_and_messy(tmp_path, monkeypatch):
     for k in range(first + 100, first + 120):
         text[k] = "\t" + text[k].replace(" ", "   ")
     path.write_text("\n".join(text))
-    monkeypatch.setattr(bvh, "_PIECE_BYTES", 2000)  # ~20 rows a piece
+    monkeypatch.setattr(bvh_fast, "PIECE_BYTES", 2000)  # ~20 rows a piece
     np.testing.assert_array_equal(read_bvh(path).values, values)
 
 

@@ -18,7 +18,7 @@ from g2v.demo.relation import (ACCEPT_RATIO, Templates, check_relation, classify
 from g2v.demo.spec import LAYOUTS, MAX_MIDDLE_DEGREES
 from g2v.demo.specs import SPECS, get_spec
 from g2v.errors import ParamError
-from g2v.motion.bvh import read_bvh
+from g2v.motion.bvh.read import read_bvh
 from g2v.motion.skeleton import CANONICAL_JOINTS, guess_joint_map, resolve_joint_map
 from g2v.motion.smooth import smooth_rotations
 from g2v.params import load_defaults

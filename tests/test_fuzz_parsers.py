@@ -25,7 +25,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from g2v.errors import InputError
-from g2v.motion.bvh import Joint, Motion, Skeleton, read_bvh, write_bvh
+from g2v.motion.bvh.read import read_bvh
+from g2v.motion.bvh.types import Joint, Motion, Skeleton
+from g2v.motion.bvh.write import write_bvh
 from g2v.text.transcripts import read_gentle_json, read_google_json, read_textgrid, read_tsv
 
 EXAMPLES = int(os.environ.get("G2V_FUZZ_EXAMPLES", "1000"))

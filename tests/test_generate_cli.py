@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from g2v.motion.bvh import Joint, Skeleton, write_bvh
+from g2v.motion.bvh.types import Joint, Skeleton
+from g2v.motion.bvh.write import write_bvh
 
 from conftest import TINY, g2v
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from g2v.motion.bvh import Joint, Skeleton, read_bvh
+from g2v.motion.bvh.read import read_bvh
+from g2v.motion.bvh.types import Joint, Skeleton
 from g2v.motion.kinematics import fk_from_rotations, forward_kinematics
 from conftest import SHARED_DATA
 

@@ -32,7 +32,7 @@ import pytest
 from g2v.engine.runner import run_stages
 from g2v.engine.session import open_plan
 from g2v.engine.store import read_manifest
-from g2v.motion.bvh import read_bvh
+from g2v.motion.bvh.read import read_bvh
 from g2v.motion.kinematics import forward_kinematics
 
 from blender import AXES, blender_positions, require_bpy

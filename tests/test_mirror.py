@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from g2v.errors import InputError
-from g2v.motion.bvh import Joint, Skeleton
+from g2v.motion.bvh.types import Joint, Skeleton
 from g2v.motion.kinematics import fk_from_rotations
 from g2v.motion.mirror import (mirror_name, mirror_permutation, mirror_positions, mirror_rotations,
                                reflection)

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from g2v.motion.bvh import Joint, Skeleton
+from g2v.motion.bvh.types import Joint, Skeleton
 from g2v.motion.skeleton import CANONICAL_JOINTS, resolve_joint_map
 from g2v.report import plots, video
 from g2v.report.markdown import ReportInfo, report_markdown

@@ -23,7 +23,7 @@ from g2v.cli import main as g2v_main
 from g2v.engine.plan import build_plan
 from g2v.engine.store import Store
 from g2v.engine.lineage import resolve_models
-from g2v.motion.bvh import parse_bvh_text
+from g2v.motion.bvh.read import parse_bvh_text
 from g2v.params import load_params
 from g2v.serve.app import create_app
 from g2v.serve.batching import Batcher

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from g2v.errors import InputError, ParamError
-from g2v.motion.bvh import read_bvh
+from g2v.motion.bvh.read import read_bvh
 from g2v.motion.skeleton import (CANONICAL_JOINTS, JOINT_MAPS, MissingJointWarning, guess_joint_map,
                                  resolve_joint_map, rotations_by_source_name, select_rotations)
 

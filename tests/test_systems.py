@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from g2v.motion.bvh import read_bvh
+from g2v.motion.bvh.read import read_bvh
 from g2v.motion.canonical import canonical_positions, rotations_from_features
 from g2v.motion.rotations import euler_to_matrix, project_to_so3
 from g2v.motion.skeleton import resolve_joint_map

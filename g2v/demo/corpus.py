@@ -49,7 +49,7 @@ from g2v.demo.spec import LAYOUTS, CorpusSpec
 from g2v.demo.specs import get_spec
 from g2v.demo.timeline import ClipScript, TimedWord, TriggerDeck, layout_clip, place_spontaneous
 from g2v.errors import ParamError
-from g2v.motion.bvh import write_bvh
+from g2v.motion.bvh.write import write_bvh
 
 _TEXT_STREAM, _MOTION_STREAM, _DECK_STREAM, _SPEAKER_STREAM, _SPONTANEOUS_STREAM = 0, 1, 2, 3, 4
 
@@ -191,7 +191,7 @@ def read_back_rotations(root: Path, fps: float) -> dict[str, np.ndarray]:
     `root` through the joint map the skeleton's names call for and resampled, as preprocess reads them."""
     import warnings
 
-    from g2v.motion.bvh import read_bvh
+    from g2v.motion.bvh.read import read_bvh
     from g2v.motion.resample import resample_rotations
     from g2v.motion.skeleton import MissingJointWarning, guess_joint_map, resolve_joint_map, select_rotations
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from g2v.motion.bvh import Joint, Skeleton
+from g2v.motion.bvh.types import Joint, Skeleton
 from g2v.motion.rotations import ORDERS
 
 Angles = tuple[float, float, float]

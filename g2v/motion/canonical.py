@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from g2v.motion.bvh import Skeleton
+from g2v.motion.bvh.types import Skeleton
 from g2v.motion.kinematics import fk_from_rotations
 from g2v.motion.skeleton import JointMap
 

@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from g2v.motion.bvh import Skeleton
+from g2v.motion.bvh.types import Skeleton
 
 
 def _needed(skeleton: Skeleton, targets: list[int]) -> np.ndarray:

@@ -2,7 +2,8 @@
 
 Quaternions are (w, x, y, z), scalar first, as most game engines and ROS print them. q and -q are the same
 rotation; a player that interpolates between frames takes the long way round when consecutive frames sit in
-opposite hemispheres, so each joint's sequence is made continuous over time (as bvh.py unwraps Euler angles).
+opposite hemispheres, so each joint's sequence is made continuous over time (as bvh/values.py unwraps Euler
+angles).
 """
 from __future__ import annotations
 

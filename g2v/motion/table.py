@@ -13,7 +13,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from g2v.motion.bvh import Joint, Motion, Skeleton
+from g2v.motion.bvh.types import Joint, Motion, Skeleton
 
 
 def skeleton_to_dict(skeleton: Skeleton) -> dict:

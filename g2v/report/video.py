@@ -19,7 +19,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from g2v.motion.bvh import Skeleton
+from g2v.motion.bvh.types import Skeleton
 from g2v.motion.skeleton import JointMap
 from g2v.report.style import system_colour, system_label
 

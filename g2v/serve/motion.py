@@ -8,9 +8,9 @@ An answer is made in two parts, so that concurrent requests can share the first:
 So for the same words, settings and seed the service's motion is `g2v generate`'s, and its BVH is the same bytes
 (tests/test_serve.py checks both against the command).
 
-Nothing here writes into the store. A BVH is written by bvh.write_bvh, the one BVH writer, into a private
+Nothing here writes into the store. A BVH is written by write_bvh, the one BVH writer, into a private
 temporary directory, on tmpfs where there is one, and read back at once: a string-returning twin of write_bvh
-would mean editing g2v/motion/bvh.py, whose source is part of every stage's key (ingest imports it), so every
+would mean editing g2v/motion/bvh/write.py, whose source is part of every stage's key (ingest imports it), so every
 artifact in every store would go stale for a refactor. For the same reason the serving code lives here and in
 g2v/serve/tokens.py rather than in g2v/generation.py (the generate stage's code).
 
@@ -33,7 +33,7 @@ import pandas as pd
 from g2v.errors import ParamError
 from g2v.engine.lineage import resolve_models
 from g2v.generation import Generator, reference_clip, timed_words, transcript_duration
-from g2v.motion.bvh import write_bvh
+from g2v.motion.bvh.write import write_bvh
 from g2v.motion.canonical import rotations_from_features
 from g2v.motion.quaternion import quaternions
 from g2v.motion.rotations import project_to_so3
