@@ -92,7 +92,7 @@ STAGES: tuple[Stage, ...] = (
     Stage("fgd_extractor", ("preprocess",), ("fgd_extractor",), "g2v.stages.fgd_extractor",
           "the FGD feature extractor trained on the training split's real motion"),
     Stage("evaluate", ("ingest", "preprocess", "dae", "vqvae", "chunk", "translator", "generate", "baseline_bt",
-                       "baseline_mean", "baseline_random", "fgd_extractor"), ("evaluate", "vqvae.chunk_len"),
+                       "baseline_mean", "baseline_random", "fgd_extractor"), ("evaluate",),
           "g2v.stages.evaluate", "objective metrics of every system and the report"),
 )
 

@@ -80,8 +80,8 @@ def faked(built_store, tmp_path_factory):
     params = load_params(TINY, ["evaluate.video=true", "evaluate.video_seconds=1"])
     out = root / "out"
     out.mkdir()
-    ctx = StageContext(stage="evaluate", key="test", params={"evaluate": params["evaluate"],
-                                                             "vqvae": {"chunk_len": params["vqvae"]["chunk_len"]}},
+    # Only its own section, as the engine hands it: chunk length and codebook size come from the VQ-VAE's model.pt.
+    ctx = StageContext(stage="evaluate", key="test", params={"evaluate": params["evaluate"]},
                        inputs=inputs, out=out, runtime={"progress": False})
     flat = evaluate.run(ctx)
     return {"out": out, "ctx": ctx, "flat": flat, "clips": clips,

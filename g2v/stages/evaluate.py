@@ -2,10 +2,10 @@
 
 Reads:  ingest (clips.parquet, words.parquet, skeletons.json, relation.json for a planted corpus), preprocess
         (frames.parquet, clips.parquet, standardiser.npz, joint_map.json), dae (model.pt or disabled.json),
-        vqvae (model.pt), chunk (chunks.parquet: to check the tokens), the systems generate (as "proposed"), baseline_bt, baseline_mean, baseline_random
+        vqvae (model.pt: the tokenizer, its chunk length and codebook size), chunk (chunks.parquet: to check the
+        tokens), the systems generate (as "proposed"), baseline_bt, baseline_mean, baseline_random
         (poses.parquet each, g2v/systems.py), fgd_extractor (model.pt); training curves (curve.parquet) of dae,
-        vqvae, translator, fgd_extractor and baseline_bt where they exist; params `evaluate`,
-        `vqvae.chunk_len`.
+        vqvae, translator, fgd_extractor and baseline_bt where they exist; params `evaluate`.
 Writes: metrics.parquet     system, metric, value, std (NaN where a metric has no spread over clips)
         metrics.json        {"metrics": {system: {metric: {"value", "std"}}}, "planted": {system: detail},
                             "info": {...}}
@@ -59,8 +59,11 @@ VIDEO_SYSTEMS = (GROUND_TRUTH, "proposed", "baseline_bt")
 class TokenModels:
     codec: DAE | None    # None when the DAE is disabled (the features are the latents)
     vqvae: VQVAE
-    chunk_len: int
     posture: dict        # preprocess's posture.json: every system's clips are centred as the training clips were
+
+    @property
+    def chunk_len(self) -> int:
+        return int(self.vqvae.config.chunk_len)
 
     @property
     def codebook_size(self) -> int:
@@ -184,7 +187,6 @@ def _video_clip(p: dict, clips: list[str]) -> str:
 
 def run(ctx) -> dict:
     p = ctx.params["evaluate"]
-    n = int(ctx.params["vqvae"]["chunk_len"])
     ingest = ctx.input("ingest")
     corpus = load_corpus_context(ingest, ctx.input("preprocess"))
     clips = corpus.test_clips()
@@ -195,11 +197,8 @@ def run(ctx) -> dict:
     relation = json.loads(relation_path.read_text()) if relation_path.is_file() else None
 
     models = TokenModels(load_frame_codec(ctx.input("dae")),
-                         load_model(ctx.input("vqvae", "model"), VQVAE, VQVAEConfig), n,
+                         load_model(ctx.input("vqvae", "model"), VQVAE, VQVAEConfig),
                          json.loads((ctx.input("preprocess", "posture")).read_text()))
-    if models.vqvae.config.chunk_len != n:
-        raise ValueError(f"evaluate: the VQ-VAE was trained on {models.vqvae.config.chunk_len}-frame chunks, "
-                         f"vqvae.chunk_len is {n}")
     extractor = load_model(ctx.input("fgd_extractor", "model"), FGDExtractor, FGDExtractorConfig)
     bin_width = float(p["hist_bin_width"])
     max_values = {"velocity": float(p["hist_max_velocity"]), "acceleration": float(p["hist_max_acceleration"])}
@@ -249,7 +248,7 @@ def run(ctx) -> dict:
     agreement = token_agreement(pd.read_parquet(ctx.input("chunk", "chunks")), truth.tokens)
     ctx.log(f"ground-truth tokens agree with the chunk stage's on {100 * agreement:.1f} % of test chunks")
     info = ReportInfo(clips=clips, seconds=float(sum(len(truth.rotations[c]) for c in clips) / fps), fps=fps,
-                      chunk_len=n, codebook_size=models.codebook_size, bin_width=bin_width,
+                      chunk_len=models.chunk_len, codebook_size=models.codebook_size, bin_width=bin_width,
                       max_values=max_values, fgd_window=extractor.config.window, fgd_stride=stride,
                       fgd_windows=int(len(features[GROUND_TRUTH])), dae=models.codec is not None,
                       curve_stages=list(curves), truth_token_agreement=agreement)
