@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from g2v import pipeline
 from g2v.models.checkpoint import load_model
 from g2v.models.latents import decode_frames, load_frame_codec
 from g2v.models.translation import translate_clip
@@ -53,16 +54,19 @@ class Generator:
     @classmethod
     def load(cls, preprocess: Path, dae: Path, vqvae: Path, chunk: Path, translator: Path,
              fps: float, retrieval: bool = False) -> "Generator":
-        model = load_model(translator / "model.pt", Translator, TranslatorConfig)
+        model = load_model(pipeline.path(translator, "translator", "model"), Translator, TranslatorConfig)
         model.eval()
-        vocab = Vocab.from_dict(json.loads((translator / "vocab.json").read_text()), translator / "vocab.json")
-        vq = load_model(vqvae / "model.pt", VQVAE, VQVAEConfig)
+        vocab_path = pipeline.path(translator, "translator", "vocab")
+        vocab = Vocab.from_dict(json.loads(vocab_path.read_text()), vocab_path)
+        vq = load_model(pipeline.path(vqvae, "vqvae", "model"), VQVAE, VQVAEConfig)
         vq.eval()
-        chunks = pd.read_parquet(chunk / "chunks.parquet", columns=["clip", "split", "start_frame", "token"])
+        chunks = pd.read_parquet(pipeline.path(chunk, "chunk", "chunks"),
+                                 columns=["clip", "split", "start_frame", "token"])
         train = chunks[chunks["split"] == "train"]
         first = int(train["token"].mode().iloc[0]) if len(train) else 0
         bank = _retrieval_bank(preprocess, train, vq.config.chunk_len) if retrieval else None
-        return cls(model, vocab, vq, load_frame_codec(dae), Standardiser.load(preprocess / "standardiser.npz"),
+        standardiser = Standardiser.load(pipeline.path(preprocess, "preprocess", "standardiser"))
+        return cls(model, vocab, vq, load_frame_codec(dae), standardiser,
                    fps, vq.config.chunk_len, first, bank)
 
     def tokens(self, words: list[str], starts: list[float], ends: list[float], n_chunks: int, *,
@@ -126,7 +130,7 @@ class Generator:
 
 
 def _retrieval_bank(preprocess: Path, train_chunks: pd.DataFrame, n: int) -> dict[int, np.ndarray]:
-    meta, x = read_vectors(preprocess / "frames.parquet", "centred")
+    meta, x = read_vectors(pipeline.path(preprocess, "preprocess", "frames"), "centred")
     start_of = {clip: int(i) for clip, i in meta.groupby("clip").indices.items() for i in [i[0]]}
     bank: dict[int, list[np.ndarray]] = {}
     for r in train_chunks.itertuples(index=False):

@@ -30,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
+from g2v import pipeline
+
 INGEST_UNIT = "ingest.clip"
 PREPROCESS_UNIT = "preprocess.clip"
 UNIT_KINDS = (INGEST_UNIT, PREPROCESS_UNIT)
-UNITS_FILE = "units.json"   # in the ingest artifact: clip -> its ingest.clip key
 # The per-clip preprocess params (the rest of `preprocess` is the merge's).
 PREPROCESS_CLIP_PARAMS = ("fps", "resample", "joint_map", "custom_joint_map", "mirror", "mirror_axis")
 
@@ -59,7 +60,9 @@ def unit_code() -> str:
     """The hash of this module and what it imports (as a stage's code hash)."""
     if "code" not in _CODE:
         from g2v.engine.codehash import code_files, code_hash
-        _CODE["code"] = code_hash(code_files(__name__))
+        # The units' file names too (g2v/pipeline.py UNIT_WRITES), which the code hash does not cover.
+        files = {**code_files(__name__), **{f"UNIT_WRITES[{k}]": _hash(pipeline.writes_key(k)) for k in UNIT_KINDS}}
+        _CODE["code"] = code_hash(files)
     return _CODE["code"]
 
 
@@ -89,7 +92,7 @@ def specs_from_ingest(ingest_dir: Path, preprocess: dict) -> list[UnitSpec]:
     """The preprocess units of a finished ingest artifact (its clips.parquet), in its order."""
     import pyarrow.parquet as pq
 
-    clips = pq.read_table(ingest_dir / "clips.parquet",
+    clips = pq.read_table(pipeline.path(ingest_dir, "ingest", "clips"),
                           columns=["clip", "motion_file", "motion_sha256", "skeleton"]).to_pylist()
     return [preprocess_spec(c["clip"], c["motion_sha256"], preprocess, c["motion_file"], c["skeleton"],
                             ingest_dir) for c in clips]
@@ -143,18 +146,18 @@ def run_ingest_clip(spec: UnitSpec, out: Path) -> dict:
 
     a = spec.args
     motion = read_bvh(Path(a["motion"]))
-    write_motion_table(out / "motion.parquet", motion)
+    write_motion_table(pipeline.path(out, INGEST_UNIT, "motion"), motion)
     if a["transcript"] is None:
         words = pd.DataFrame({"clip": [], "word": [], "norm": [], "start": [], "end": []})
     else:
         words = words_table(spec.clip, read_transcript(Path(a["transcript"]), a["format"]))
     words = words.astype({"clip": str, "word": str, "norm": str, "start": "float64", "end": "float64"})
-    words.to_parquet(out / "words.parquet", index=False)
+    words.to_parquet(pipeline.path(out, INGEST_UNIT, "words"), index=False)
     info = {"clip": spec.clip, "fps": motion.fps, "frames": motion.n_frames, "duration": motion.duration,
             "skeleton": skeleton_id(motion.skeleton), "skeleton_joints": skeleton_to_dict(motion.skeleton),
             "n_words": len(words), "words_end": float(words["end"].max()) if len(words) else None,
             "has_transcript": a["transcript"] is not None}
-    (out / "info.json").write_text(json.dumps(info))
+    pipeline.path(out, INGEST_UNIT, "info").write_text(json.dumps(info))
     return {"frames": motion.n_frames, "words": len(words)}
 
 
@@ -180,8 +183,9 @@ def run_preprocess_clip(spec: UnitSpec, out: Path) -> dict:
 
     p, where = spec.args["params"], spec.args["where"]
     ing = Path(spec.args["ingest_dir"])           # the merged ingest artifact holding this clip's motion
-    skeleton = skeleton_from_dict(json.loads((ing / "skeletons.json").read_text())[spec.args["skeleton"]])
-    motion = read_motion_table(ing / "motion" / f"{spec.clip}.parquet", skeleton)
+    skeleton = skeleton_from_dict(json.loads(pipeline.path(ing, "ingest", "skeletons").read_text())
+                                  [spec.args["skeleton"]])
+    motion = read_motion_table(pipeline.path(ing, "ingest", "motion", clip=spec.clip), skeleton)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         jm = resolve_joint_map(skeleton.names, _joint_map_spec(p, skeleton.names, where), where)
@@ -195,15 +199,15 @@ def run_preprocess_clip(spec: UnitSpec, out: Path) -> dict:
     pos_joints: list[str] = []
     for prefix, Rv in variants:
         n = Rv.shape[0]
-        np.save(out / f"{prefix}features.npy", np.asarray(features_from_rotations(Rv)))
+        np.save(pipeline.path(out, PREPROCESS_UNIT, f"{prefix}features"), np.asarray(features_from_rotations(Rv)))
         P, pos_joints = canonical_positions(skeleton, jm, Rv)
-        np.save(out / f"{prefix}positions.npy", np.asarray(P).reshape(n, -1))
+        np.save(pipeline.path(out, PREPROCESS_UNIT, f"{prefix}positions"), np.asarray(P).reshape(n, -1))
     _, pos_joints = canonical_positions(skeleton, jm, np.broadcast_to(np.eye(3), (1, 15, 3, 3)))
     info = {"clip": spec.clip, "frames": int(R.shape[0]), "skeleton": spec.args["skeleton"],
             "joint_map": {"name": jm.name, "source": list(jm.source), "missing": list(jm.missing)},
             "positions_joints": list(pos_joints), "mirrored": bool(p["mirror"]),
             "log": [str(w.message) for w in caught]}
-    (out / "info.json").write_text(json.dumps(info))
+    pipeline.path(out, PREPROCESS_UNIT, "info").write_text(json.dumps(info))
     return {"frames": int(R.shape[0])}
 
 

@@ -6,7 +6,8 @@ without importing any of the heavy code. A stage's implementation is a plain mod
 `run(ctx)` function; the engine does caching, paths and manifests.
 
 The catalog (WRITES, below the DAG) names every file of every artifact once: a stage writes
-`ctx.output("model")` and reads `ctx.input("preprocess", "frames")`, the engine checks after `run(ctx)` that
+`ctx.output("model")` and reads `ctx.input("preprocess", "frames")`, code outside the stages opens an
+artifact's file by `path(folder, "preprocess", "frames")` (clip units' files: UNIT_WRITES), the engine checks after `run(ctx)` that
 exactly the declared files were written (and a Parquet table's columns), README's "what each stage writes"
 table is `writes_table()` (tests/test_catalog.py), and `g2v dag` prints it. Where is frames.parquet written
 and read: `grep -rn '"frames"' g2v/`.
@@ -14,6 +15,7 @@ and read: `grep -rn '"frames"' g2v/`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -38,11 +40,7 @@ class Stage:
 
     def output(self, name: str) -> "Output":
         """The declared output `name`; a KeyError naming what the stage does declare otherwise."""
-        for o in WRITES[self.name]:
-            if o.name == name:
-                return o
-        raise KeyError(f"stage {self.name} declares no output '{name}' (it writes "
-                       f"{', '.join(o.name for o in WRITES[self.name])}; see WRITES in g2v/pipeline.py)")
+        return output(self.name, name)
 
 
 @dataclass(frozen=True)
@@ -192,6 +190,54 @@ WRITES: dict[str, tuple[Output, ...]] = {
         _o("video_gif", "video.gif", "instead, when MP4 writing fails", optional=True),
     ),
 }
+
+
+# What a clip unit (g2v/perclip.py) writes under <store>/<unit kind>/<key>/; its stage merges these. The
+# engine does not check a unit's files against this list, but every file a unit writes is named here.
+UNIT_WRITES: dict[str, tuple[Output, ...]] = {
+    "ingest.clip": (
+        _o("motion", "motion.parquet", "one float64 column per BVH channel"),
+        _o("words", "words.parquet", "the clip's normalised words", "clip", "word", "norm", "start", "end"),
+        _o("info", "info.json", "fps, frames, duration, skeleton and the words' extent"),
+    ),
+    "preprocess.clip": (
+        _o("features", "features.npy", "(F, 135) features at the target fps, not yet standardised"),
+        _o("positions", "positions.npy", "(F, 3J) joint positions"),
+        _o("mirror_features", "mirror_features.npy", "the same of the mirrored copy", optional=True),
+        _o("mirror_positions", "mirror_positions.npy", "the same of the mirrored copy", optional=True),
+        _o("info", "info.json", "frames, the resolved joint map and its warnings"),
+    ),
+}
+# A system's files (bvh/, poses.parquet) are the same whichever stage wrote them: g2v/systems.py, which writes
+# and reads them for every system, names them as "system".
+CATALOG: dict[str, tuple[Output, ...]] = {**WRITES, **UNIT_WRITES, "system": _SYSTEM}
+
+
+def output(of: str, name: str) -> Output:
+    """The output `name` of `of` (a stage, a clip unit kind, or "system"); a KeyError naming what it does
+    declare otherwise."""
+    if of not in CATALOG:
+        stage(of)   # the unknown-stage message, with a close match
+    for o in CATALOG[of]:
+        if o.name == name:
+            return o
+    what = "stage " if of in WRITES else ""
+    raise KeyError(f"{what}{of} declares no output '{name}' (it writes "
+                   f"{', '.join(o.name for o in CATALOG[of])}; see WRITES in g2v/pipeline.py)")
+
+
+def writes_key(of: str) -> list:
+    """What of `of`'s outputs its key covers: names, paths, columns, not the docs. Code that opens files through
+    the catalog does not hash this module (g2v/engine/codehash.py), so an edit to one stage's line re-keys
+    that stage (and what reads it), not every stage."""
+    return [[o.name, o.path, list(o.columns), o.optional] for o in CATALOG[of]]
+
+
+def path(folder: str | Path, of: str, name: str, **fields: str) -> Path:
+    """The file `name` of `of`'s artifact in `folder`: pipeline.path(ingest_dir, "ingest", "motion", clip=c).
+    Code handed an artifact folder opens its files through this (a stage through ctx.input and ctx.output),
+    so the catalog is the one place a file's name is written."""
+    return Path(folder) / output(of, name).file(**fields)
 
 
 def writes_table() -> str:

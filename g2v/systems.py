@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from g2v import pipeline
 from g2v.errors import InputError
 from g2v.motion.bvh.types import Skeleton
 from g2v.motion.bvh.values import values_from_rotations
@@ -34,7 +35,6 @@ from g2v.motion.standardise import Standardiser
 from g2v.motion.table import read_motion_table, skeleton_from_dict
 from g2v.tables import read_vectors, write_vectors
 
-POSES = "poses.parquet"
 POSES_COLUMN = "rotations"
 
 
@@ -90,13 +90,13 @@ def _target_fps(pre_clips: pd.DataFrame, path: Path) -> float:
 
 def load_corpus_context(ingest_dir: Path, preprocess_dir: Path) -> CorpusContext:
     ingest_dir, preprocess_dir = Path(ingest_dir), Path(preprocess_dir)
-    clips = pd.read_parquet(ingest_dir / "clips.parquet")
-    skeletons = json.loads((ingest_dir / "skeletons.json").read_text())
-    pre_path = preprocess_dir / "clips.parquet"
+    clips = pd.read_parquet(pipeline.path(ingest_dir, "ingest", "clips"))
+    skeletons = json.loads(pipeline.path(ingest_dir, "ingest", "skeletons").read_text())
+    pre_path = pipeline.path(preprocess_dir, "preprocess", "clips")
     pre = pd.read_parquet(pre_path)
     pre = pre[~pre["mirrored"].astype(bool)]
     frames = dict(zip(pre["clip"].astype(str), pre["frames"].astype(int)))
-    saved = json.loads((preprocess_dir / "joint_map.json").read_text())
+    saved = json.loads(pipeline.path(preprocess_dir, "preprocess", "joint_map").read_text())
 
     built: dict[str, tuple[Skeleton, JointMap]] = {}
     infos: dict[str, ClipInfo] = {}
@@ -116,9 +116,10 @@ def load_corpus_context(ingest_dir: Path, preprocess_dir: Path) -> CorpusContext
         skeleton, jm = built[c.skeleton]
         infos[str(c.clip)] = ClipInfo(
             clip=str(c.clip), split=str(c.split), skeleton_id=str(c.skeleton), skeleton=skeleton, joint_map=jm,
-            frames=frames[c.clip], source_fps=float(c.fps), motion_path=ingest_dir / "motion" / f"{c.clip}.parquet")
+            frames=frames[c.clip], source_fps=float(c.fps),
+            motion_path=pipeline.path(ingest_dir, "ingest", "motion", clip=c.clip))
     return CorpusContext(clips=infos, fps=_target_fps(pre, pre_path),
-                         standardiser=Standardiser.load(preprocess_dir / "standardiser.npz"),
+                         standardiser=Standardiser.load(pipeline.path(preprocess_dir, "preprocess", "standardiser")),
                          positions_joints=list(saved["positions_joints"]))
 
 
@@ -148,7 +149,6 @@ def write_system(out_dir: Path, system: str, motions: dict[str, np.ndarray], cor
     out_dir = Path(out_dir)
     if not motions:
         raise ValueError(f"system {system}: no motion to write")
-    (out_dir / "bvh").mkdir(parents=True, exist_ok=True)
     metas, feats = [], []
     for clip in sorted(motions):
         info = corpus.clip(clip)
@@ -162,18 +162,21 @@ def write_system(out_dir: Path, system: str, motions: dict[str, np.ndarray], cor
             bad = int(np.argwhere(~np.isfinite(R))[0][0])
             raise ValueError(f"system {system}, clip {clip}: rotations are not finite (first at frame {bad})")
         values = bvh_values(info, R, corpus.mean_root_position(clip))
-        write_bvh(out_dir / "bvh" / f"{clip}.bvh", info.skeleton, 1.0 / fps, values)
+        bvh = pipeline.path(out_dir, "system", "bvh", clip=clip)
+        bvh.parent.mkdir(parents=True, exist_ok=True)
+        write_bvh(bvh, info.skeleton, 1.0 / fps, values)
         n = R.shape[0]
         metas.append(pd.DataFrame({"clip": clip, "frame": np.arange(n, dtype=np.int32),
                                    "time": np.arange(n, dtype=np.float64) / fps}))
         feats.append(features_from_rotations(R))
-    write_vectors(out_dir / POSES, pd.concat(metas, ignore_index=True), POSES_COLUMN, np.concatenate(feats))
+    write_vectors(pipeline.path(out_dir, "system", "poses"), pd.concat(metas, ignore_index=True), POSES_COLUMN,
+                  np.concatenate(feats))
     return {"system": system, "clips": len(motions), "frames": int(sum(len(f) for f in feats))}
 
 
 def read_system(system_dir: Path) -> dict[str, np.ndarray]:
     """clip -> (F, 15, 3, 3) float64 rotations, from a system's poses.parquet."""
-    path = Path(system_dir) / POSES
+    path = pipeline.path(system_dir, "system", "poses")
     meta, x = read_vectors(path, POSES_COLUMN)
     if x.shape[1] != FEATURE_DIM:
         raise InputError(path, f"column {POSES_COLUMN} has {x.shape[1]} values per row, expected {FEATURE_DIM}")
@@ -198,7 +201,7 @@ def real_rotations(features: np.ndarray, standardiser: Standardiser) -> np.ndarr
 def ground_truth(preprocess_dir: Path, corpus: CorpusContext, clips: list[str]) -> dict[str, np.ndarray]:
     """clip -> (F, 15, 3, 3): the real motion of `clips` at the target fps, as the model saw it (un-standardised
     features projected onto SO(3))."""
-    path = Path(preprocess_dir) / "frames.parquet"
+    path = pipeline.path(preprocess_dir, "preprocess", "frames")
     wanted = [str(c) for c in clips]
     if not wanted:
         return {}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import ast
 import re
-from pathlib import Path
+from dataclasses import replace
 
 import pandas as pd
 import pytest
@@ -76,25 +76,65 @@ def test_g2v_dag_prints_every_stage_and_output(capsys):
             assert o.path in out
 
 
-# Files that are not a stage's outputs: the clip units' own files (g2v/perclip.py), the engine's (manifests,
-# its caches), the experiments' results, the word vectors shipped in a package.
-NOT_STAGE_FILES = {"manifest.json", "filehash.json", "imports.json", "info.json", "motion.parquet",
-                   "features.npy", "positions.npy", "experiment.json", "results.md", "results.parquet",
-                   "glove_6B_50d_emb.npy", "glove_6B_index.parquet", "README.md"}
+# The files g2v/ names outside the catalog, each where it is named once and why it is no artifact's. An f-string
+# shows its fields as {}.
+NOT_ARTIFACT_FILES = {
+    ("g2v/engine/contents.py", "manifest.json"): "the engine's record of an artifact, beside its outputs",
+    ("g2v/engine/plan.py", "filehash.json"): "the engine's cache of raw files' hashes (.cache/)",
+    ("g2v/engine/plan.py", "imports.json"): "the engine's cache of modules' imports (.cache/)",
+    ("g2v/engine/store.py", "{}.json"): "the engine's record of a verified artifact (.cache/verified/)",
+    ("g2v/engine/store.py", "{}-{}.json"): "the engine's claim of a run's artifacts against `g2v gc` (.claims/)",
+    ("g2v/serve/motion.py", "{}.bvh"): "a temporary file the service writes and reads back at once",
+    ("g2v/engine/store.py", "README.md"): "an entry of a store's root from before its layout changed",
+    ("g2v/corpus.py", "relation.json"): "a planted corpus's file in the corpus folder (ingest's input)",
+    ("g2v/demo/corpus.py", "{}.bvh"): "a demo corpus's motion files in the corpus folder (ingest's input)",
+    ("g2v/experiments/record.py", "experiment.json"): "an experiment's record, not a stage's artifact",
+    ("g2v/experiments/record.py", "results.parquet"): "an experiment's record, not a stage's artifact",
+    ("g2v/experiments/record.py", "results.md"): "an experiment's record, not a stage's artifact",
+    ("g2v/text/vectors.py", "glove_6B_50d_emb.npy"): "word vectors shipped in a package",
+    ("g2v/text/vectors.py", "glove_6B_index.parquet"): "word vectors shipped in a package",
+}
+FILE_NAME = re.compile(r"[\w{}.-]*[\w}]\.(parquet|json|pt|npz|npy|md|bvh|png|mp4|gif)")
 
 
-def test_every_file_name_in_the_code_is_in_the_catalog():
-    """A file name written as a literal anywhere in g2v/ is a declared output (or one of the few files that
-    are no stage's): `grep` of the catalog then finds everything a stage writes and everything that reads it."""
-    declared = {Path(o.path).name for outs in pipeline.WRITES.values() for o in outs}
-    unknown = []
+def _file_names(tree: ast.AST):
+    """(line, text) of every string constant and f-string in the tree that reads as a file name."""
+    parts_of_fstrings = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.JoinedStr):
+            parts_of_fstrings.update(id(v) for v in node.values)
+            text = "".join(v.value if isinstance(v, ast.Constant) else "{}" for v in node.values)
+            yield node.lineno, text
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in parts_of_fstrings:
+            yield node.lineno, node.value
+
+
+def test_no_file_name_is_written_outside_the_catalog():
+    """g2v/pipeline.py is the one place an artifact's file is named: code opens it by its catalog name
+    (ctx.input, ctx.output, pipeline.path), so `grep` of the catalog finds everything a stage writes and
+    everything that reads it. The few other files g2v/ names are listed above, with the reason."""
+    found, used = [], set()
     for path in sorted((ROOT / "g2v").rglob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Constant) and isinstance(node.value, str) \
-                    and re.fullmatch(r"[\w.-]+\.(parquet|json|pt|npz|npy|md|bvh)", node.value) \
-                    and node.value not in declared | NOT_STAGE_FILES:
-                unknown.append(f"{path.relative_to(ROOT)}:{node.lineno}: {node.value}")
-    assert not unknown, "files no stage declares in g2v/pipeline.py WRITES:\n" + "\n".join(unknown)
+        rel = path.relative_to(ROOT).as_posix()
+        if rel == "g2v/pipeline.py":
+            continue
+        for line, text in _file_names(ast.parse(path.read_text())):
+            if not FILE_NAME.fullmatch(text.rsplit("/", 1)[-1]):
+                continue
+            if (rel, text) in NOT_ARTIFACT_FILES:
+                used.add((rel, text))
+            else:
+                found.append(f"{rel}:{line}: {text}")
+    assert not found, "file names outside g2v/pipeline.py's catalog (open them by name, or list them in " \
+        "NOT_ARTIFACT_FILES with the reason):\n" + "\n".join(found)
+    assert used == set(NOT_ARTIFACT_FILES), f"listed but no longer named: {set(NOT_ARTIFACT_FILES) - used}"
+
+
+def test_every_file_a_clip_unit_or_system_writes_is_in_the_catalog():
+    assert pipeline.path("u", "preprocess.clip", "mirror_features").as_posix() == "u/mirror_features.npy"
+    assert pipeline.path("g", "system", "bvh", clip="c").as_posix() == "g/bvh/c.bvh"
+    with pytest.raises(KeyError, match="unknown stage 'ingest.clips'"):
+        pipeline.path("u", "ingest.clips", "motion")
 
 
 def test_only_the_engine_knows_the_store_layout():
@@ -106,3 +146,17 @@ def test_only_the_engine_knows_the_store_layout():
              for p in sorted((ROOT / "g2v").rglob("*.py")) if "engine" not in p.parts
              for i, line in enumerate(p.read_text().splitlines(), 1) if layout.search(line)]
     assert not found, "\n".join(found)
+
+
+def test_an_output_renamed_in_the_catalog_rekeys_its_stage_and_what_reads_it(store_copy, monkeypatch):
+    """The catalog enters a stage's key as the stage's own outputs, not as g2v/pipeline.py's bytes (which
+    every stage imports for pipeline.path): one stage's line edited re-keys that stage and its descendants."""
+    before = open_plan(TINY, [], store_copy)
+    assert not [n for n, sp in before.stages.items() if "g2v/pipeline.py" in sp.code_files]
+    renamed = tuple(replace(o, path="frames2.parquet") if o.name == "frames" else o
+                    for o in pipeline.WRITES["preprocess"])
+    monkeypatch.setitem(pipeline.WRITES, "preprocess", renamed)
+    monkeypatch.setitem(pipeline.CATALOG, "preprocess", renamed)
+    after = open_plan(TINY, [], store_copy)
+    assert {n for n in before.stages if before.key(n) != after.key(n)} == \
+        {"preprocess", *pipeline.descendants("preprocess")}

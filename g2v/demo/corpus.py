@@ -48,6 +48,7 @@ from g2v.demo.schema import RELATION_VERSION
 from g2v.demo.spec import LAYOUTS, CorpusSpec
 from g2v.demo.specs import get_spec
 from g2v.demo.timeline import ClipScript, TimedWord, TriggerDeck, layout_clip, place_spontaneous
+from g2v.corpus import PLANTED_RELATION
 from g2v.errors import ParamError
 from g2v.motion.bvh.write import write_bvh
 
@@ -182,7 +183,7 @@ def generate_demo_corpus(out_dir: Path, *, spec: str | CorpusSpec = "trinity", n
         spontaneous += [{"clip": clip, "kind": m.kind, "start": m.start, "end": m.end} for m in movements]
 
     relation = relation_of(spec, fps, events, spontaneous)
-    _write_text(out_dir / "relation.json", json.dumps(relation, indent=2) + "\n")
+    _write_text(out_dir / PLANTED_RELATION, json.dumps(relation, indent=2) + "\n")
     return relation
 
 

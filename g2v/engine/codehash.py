@@ -15,6 +15,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 PROJECT_PACKAGES = ("g2v",)
+# Imported by domain code for the catalog's file names (pipeline.path), but not hashed with it: a stage's key
+# holds its own outputs' names instead (pipeline.writes_key), so editing one stage's line in g2v/pipeline.py
+# re-keys that stage and what reads it, not every stage and clip unit.
+NOT_FOLLOWED = ("g2v.pipeline",)
 
 
 @lru_cache(maxsize=None)
@@ -114,6 +118,8 @@ def closure(module: str) -> list[Path]:
     while todo:
         name = todo.pop()
         parts = name.split(".")
+        if name in NOT_FOLLOWED:
+            continue
         # Importing a.b.c runs a/__init__, a/b/__init__ too.
         for i in range(1, len(parts) + 1):
             f = module_file(".".join(parts[:i]))

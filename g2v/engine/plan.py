@@ -1,7 +1,8 @@
 """Keys of every stage for a set of params, and why a stage is (not) up to date.
 
 A stage's key is the sha256 of: its name, the params it reads, the hash of the code it runs, the keys of its
-input stages and, for stages that read raw files, their content hashes. Nothing here imports torch or Prefect.
+input stages, the names and paths of its outputs (g2v/pipeline.py WRITES) and, for stages that read raw files,
+their content hashes. Nothing here imports torch or Prefect.
 """
 from __future__ import annotations
 
@@ -103,7 +104,8 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
         chash = code_hash(files)
         inputs = {i: planned[i].key for i in s.inputs}
         raw = raw_files(s, params, hasher)
-        key = _hash_json({"stage": s.name, "params": flat, "code": chash, "inputs": inputs, "files": raw})
+        key = _hash_json({"stage": s.name, "params": flat, "code": chash, "inputs": inputs, "files": raw,
+                          "writes": pipeline.writes_key(s.name)})
         units = []
         if s.units is not None:
             mod, fn = s.units.split(":")

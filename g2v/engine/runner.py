@@ -80,11 +80,11 @@ class StageContext:
             folder = self.inputs[name]
         except KeyError:
             raise KeyError(f"stage {self.stage} did not declare input '{name}'") from None
-        return folder if output is None else folder / pipeline.stage(name).output(output).file(**fields)
+        return folder if output is None else pipeline.path(folder, name, output, **fields)
 
     def output(self, name: str, **fields: str) -> Path:
         """Where this stage writes its declared output `name` (its folder is made)."""
-        path = self.out / pipeline.stage(self.stage).output(name).file(**fields)
+        path = pipeline.path(self.out, self.stage, name, **fields)
         path.parent.mkdir(parents=True, exist_ok=True)
         return path
 

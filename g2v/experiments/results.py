@@ -28,6 +28,7 @@ from typing import Any
 
 import pandas as pd
 
+from g2v import pipeline
 from g2v.engine.plan import Plan
 from g2v.report.style import METRIC_COLUMNS
 
@@ -63,7 +64,7 @@ def point_metrics(plan: Plan) -> dict[str, float]:
     """The metrics of one point's finished artifacts ({} while its last stage is missing)."""
     store = plan.store
     if "evaluate" in plan.stages and store.is_complete("evaluate", plan.key("evaluate")):
-        table = store.path("evaluate", plan.key("evaluate")) / "metrics.parquet"
+        table = pipeline.path(store.path("evaluate", plan.key("evaluate")), "evaluate", "metrics")
         if table.is_file():
             out: dict[str, float] = {}
             for r in pd.read_parquet(table).itertuples(index=False):

@@ -10,14 +10,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from g2v import pipeline
 from g2v.models.checkpoint import load_model
 from g2v.models.dae import DAE, DAEConfig
 
 
 def load_frame_codec(dae_dir: Path) -> DAE | None:
-    if (dae_dir / "disabled.json").is_file():
+    if pipeline.path(dae_dir, "dae", "disabled").is_file():
         return None
-    model = load_model(dae_dir / "model.pt", DAE, DAEConfig)
+    model = load_model(pipeline.path(dae_dir, "dae", "model"), DAE, DAEConfig)
     model.eval()
     return model
 

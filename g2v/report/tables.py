@@ -10,10 +10,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from g2v import pipeline
 from g2v.report.style import METRIC_COLUMNS, system_label
 
-METRICS_FILE = "metrics.parquet"
-REPORT_FILE = "report.md"
 DASH = "-"
 
 
@@ -127,11 +126,11 @@ def table1_records(metrics: pd.DataFrame) -> list[dict]:
 def print_report(evaluate_dir: Path) -> str:
     """Table I as text and where the full report is, from a finished evaluate artifact directory."""
     evaluate_dir = Path(evaluate_dir)
-    path = evaluate_dir / METRICS_FILE
+    path = pipeline.path(evaluate_dir, "evaluate", "metrics")
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no metrics here; is {evaluate_dir} a finished evaluate artifact?")
     metrics = pd.read_parquet(path)
-    report = evaluate_dir / REPORT_FILE
+    report = pipeline.path(evaluate_dir, "evaluate", "report")
     lines = [table1_text(metrics), ""]
     lines.append(f"report: {report}" if report.is_file() else f"report: (none; {report} is missing)")
     return "\n".join(lines)

@@ -20,9 +20,10 @@ from pathlib import Path
 
 import pandas as pd
 
+from g2v import pipeline
 from g2v.corpus import PLANTED_RELATION, ClipFiles, assign_splits, corpus_root, list_clips, patterns
 from g2v.errors import InputError, ParamError
-from g2v.perclip import corpus_specs
+from g2v.perclip import INGEST_UNIT, corpus_specs
 
 
 def _missing(ctx, data: dict, root: Path, c: ClipFiles) -> None:
@@ -100,10 +101,10 @@ def run(ctx) -> dict:
     clip_rows, word_tables = [], []
     for c, spec in zip(clip_files, ingest_specs):
         unit = units[c.clip]
-        info = json.loads((unit / "info.json").read_text())
+        info = json.loads(pipeline.path(unit, INGEST_UNIT, "info").read_text())
         skeletons.setdefault(info["skeleton"], info["skeleton_joints"])
-        ctx.link_from_unit(unit, "motion.parquet", ctx.output("motion", clip=c.clip))
-        words = pd.read_parquet(unit / "words.parquet")
+        ctx.link_from_unit(unit, pipeline.output(INGEST_UNIT, "motion").path, ctx.output("motion", clip=c.clip))
+        words = pd.read_parquet(pipeline.path(unit, INGEST_UNIT, "words"))
         if c.transcript is None:
             _missing(ctx, data, root, c)
         elif info["words_end"] is not None and info["words_end"] > info["duration"] + 1e-6:

@@ -19,9 +19,10 @@ import json
 import numpy as np
 import pandas as pd
 
+from g2v import pipeline
 from g2v.motion.posture import centre_clip
 from g2v.motion.standardise import Standardiser
-from g2v.perclip import specs_from_ingest
+from g2v.perclip import PREPROCESS_UNIT, specs_from_ingest
 from g2v.tables import write_vectors
 
 
@@ -38,7 +39,7 @@ def run(ctx) -> dict:
     rows, feats, pos, pos_rows, maps = [], [], [], [], {}
     for c in clips.itertuples(index=False):
         unit = units[c.clip]
-        info = json.loads((unit / "info.json").read_text())
+        info = json.loads(pipeline.path(unit, PREPROCESS_UNIT, "info").read_text())
         if c.skeleton not in maps:
             for message in info["log"]:
                 ctx.log(message)
@@ -47,14 +48,14 @@ def run(ctx) -> dict:
         if p["mirror"] and c.split == "train":
             variants.append((f"{c.clip}~mirror", True, "mirror_"))
         for name, mirrored, prefix in variants:
-            f = np.load(unit / f"{prefix}features.npy")
+            f = np.load(pipeline.path(unit, PREPROCESS_UNIT, f"{prefix}features"))
             n = f.shape[0]
             meta = pd.DataFrame({"clip": name, "split": c.split, "mirrored": mirrored,
                                  "frame": np.arange(n, dtype=np.int32), "time": np.arange(n) / fps})
             rows.append({"clip": name, "split": c.split, "mirrored": mirrored, "skeleton": c.skeleton,
                          "frames": n, "duration": n / fps})
             feats.append((meta, f))
-            pos.append(np.load(unit / f"{prefix}positions.npy"))
+            pos.append(np.load(pipeline.path(unit, PREPROCESS_UNIT, f"{prefix}positions")))
             pos_rows.append(meta)
 
     meta = pd.concat([m for m, _ in feats], ignore_index=True)
