@@ -22,7 +22,8 @@ from pathlib import Path
 class Stage:
     name: str
     inputs: tuple[str, ...]
-    # Params the stage reads: whole sections ("dae") or single keys ("vqvae.chunk_len").
+    # Params the stage reads: whole sections ("dae") or single keys ("dae.epochs"). A fact an upstream artifact
+    # records (the frame rate, the chunk length) is read from that artifact, not from its stage's params.
     params: tuple[str, ...]
     module: str
     doc: str
@@ -74,8 +75,7 @@ STAGES: tuple[Stage, ...] = (
           "every frame through the DAE encoder"),
     Stage("vqvae", ("encode",), ("vqvae",), "g2v.stages.vqvae",
           "sequence-level VQ-VAE over n-frame chunks of DAE latents"),
-    Stage("chunk", ("ingest", "encode", "vqvae"), ("chunk", "preprocess.fps"),
-          "g2v.stages.chunk",
+    Stage("chunk", ("ingest", "preprocess", "encode", "vqvae"), ("chunk",), "g2v.stages.chunk",
           "(text, token) chunks and translator windows"),
     Stage("translator", ("chunk",), ("translator",),
           "g2v.stages.translator", "seq2seq words -> gesture tokens", files="g2v.corpus:embedding_files"),

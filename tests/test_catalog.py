@@ -160,3 +160,11 @@ def test_an_output_renamed_in_the_catalog_rekeys_its_stage_and_what_reads_it(sto
     after = open_plan(TINY, [], store_copy)
     assert {n for n in before.stages if before.key(n) != after.key(n)} == \
         {"preprocess", *pipeline.descendants("preprocess")}
+
+
+def test_a_stage_reads_no_other_stages_params():
+    """A fact of an upstream artifact (preprocess's fps, the VQ-VAE's chunk length) is read from the artifact:
+    a param of another stage in a stage's key would re-key it for a change it never sees."""
+    for s in pipeline.STAGES:
+        own = "data" if s.name == "ingest" else s.name
+        assert all(p.split(".")[0] == own for p in s.params), f"{s.name} reads {s.params}"

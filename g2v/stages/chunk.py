@@ -1,7 +1,7 @@
 """chunk: the (text, token) dataset of the paper's section III.C.
 
-Reads:  ingest (words.parquet), encode (latents.parquet), vqvae (model.pt: its chunk length and codebook); params
-        `chunk`, `preprocess.fps`.
+Reads:  ingest (words.parquet), preprocess (its manifest's fps), encode (latents.parquet), vqvae (model.pt: its
+        chunk length and codebook); params `chunk`.
 Writes: chunks.parquet   clip, split, mirrored, chunk, start_frame, end_frame, start_s, end_s,
                          words (list<str>: normalised words overlapping [start_s, end_s)), token
         windows.parquet  clip, split, mirrored, window, start_frame, start_s, end_s, words (list<str>),
@@ -30,7 +30,8 @@ from g2v.text.timing import ClipWords, source_clip
 
 def run(ctx) -> dict:
     c = ctx.params["chunk"]
-    fps = float(ctx.params["preprocess"]["fps"])
+    # The frames' rate is a fact of preprocess's artifact (its manifest's metrics), not a param read again.
+    fps = float(ctx.input_manifest("preprocess")["metrics"]["fps"])
     model = load_model(ctx.input("vqvae", "model"), VQVAE, VQVAEConfig)
     n = model.config.chunk_len
     W = c["window_frames"]
