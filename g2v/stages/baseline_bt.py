@@ -2,12 +2,8 @@
 
 Reads:  ingest (words.parquet; clips.parquet, skeletons.json, motion/<clip>.parquet for writing BVH);
         preprocess (frames.parquet, clips.parquet, standardiser.npz, joint_map.json); params `baseline_bt`.
-Writes: model.pt        {"config", "state_dict"} of g2v.models.bt.BT
-        vocab.json      the word vocabulary (built on the training windows' words)
-        curve.parquet   epoch, train_loss, val_loss, val_l1 (L1 on the generated frames of the val windows)
-        the system layout of g2v.systems:
-        bvh/<clip>.bvh  one per test clip, its whole duration at the target fps
-        poses.parquet   clip, frame, time, rotations (135 x float32)
+Writes: see WRITES["baseline_bt"] in g2v/pipeline.py (`g2v dag`); model.pt holds a g2v.models.bt.BT, curve's
+        val_l1 is the L1 on the generated frames of the val windows, each test clip's BVH is its whole duration.
 
 Training windows are `window` standardised frames every `stride` frames of each training clip (mirrored copies
 too, speaking their source clip's words), with the words overlapping each window; the first `seed_frames` are

@@ -4,9 +4,7 @@ metrics: no motion at all, but the right average posture).
 Reads:  ingest (clips.parquet, skeletons.json, motion/<clip>.parquet for the root position);
         preprocess (frames.parquet, clips.parquet, standardiser.npz, joint_map.json); params `baseline_mean`
         (empty).
-Writes: the system layout of g2v.systems:
-        bvh/<clip>.bvh   one per test clip
-        poses.parquet    clip, frame, time, rotations (135 x float32)
+Writes: see WRITES["baseline_mean"] in g2v/pipeline.py (`g2v dag`).
 The mean is taken over the un-standardised features of every training frame (mirrored copies too, when
 preprocess made them), then each joint's mean matrix is projected onto SO(3).
 """

@@ -4,10 +4,7 @@ Reads:  ingest (clips.parquet, skeletons.json, motion/<clip>.parquet for the roo
         preprocess (frames.parquet, clips.parquet, standardiser.npz, joint_map.json);
         chunk (chunks.parquet: the train rows' clip, mirrored, start_frame, end_frame);
         params `baseline_random.seed`.
-Writes: the system layout of g2v.systems:
-        bvh/<clip>.bvh   one per test clip
-        poses.parquet    clip, frame, time, rotations (135 x float32)
-        pieces.parquet   clip, piece, start_frame, source_clip, source_start (which training chunk went where)
+Writes: see WRITES["baseline_random"] in g2v/pipeline.py (`g2v dag`).
 For each test clip (in sorted order, one seeded numpy Generator for all) whole training chunks are drawn with
 replacement and laid end to end until the clip is covered; the last one is cut. The seams are blended as the
 proposed system's are (BOUNDARY_FRAMES frames either side, fewer in chunks too short to hold them;

@@ -2,13 +2,9 @@
 
 Reads:  ingest (words.parquet), preprocess (its manifest's fps), encode (latents.parquet), vqvae (model.pt: its
         chunk length and codebook); params `chunk`.
-Writes: chunks.parquet   clip, split, mirrored, chunk, start_frame, end_frame, start_s, end_s,
-                         words (list<str>: normalised words overlapping [start_s, end_s)), token
-        windows.parquet  clip, split, mirrored, window, start_frame, start_s, end_s, words (list<str>),
-                         word_starts, word_ends (list<double>, seconds from the clip start), tokens (list<int>:
-                         one per n-frame chunk of the window)
-        tokens.json      codebook_size, chunk_len, fps, chunk_seconds, window_chunks: what the tokens are
-        token_distances.npy  (K, K) mean squared difference between two tokens' decoded chunks
+Writes: see WRITES["chunk"] in g2v/pipeline.py (`g2v dag`). A chunk's words are the normalised words overlapping
+        [start_s, end_s); a window's word_starts and word_ends are seconds from the clip start, its tokens one per
+        n-frame chunk; token_distances.npy is the mean squared difference between two tokens' decoded chunks.
 Chunks are the non-overlapping n-frame pieces of each clip; windows (translator samples) are
 `chunk.window_frames` long, every `chunk.window_stride` frames, and keep only those with at least
 `chunk.min_words` words.

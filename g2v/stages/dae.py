@@ -1,10 +1,9 @@
 """dae: the frame-level denoising autoencoder (135 -> 40 -> 135), trained on the training split.
 
 Reads:  preprocess (frames.parquet); params `dae`.
-Writes: model.pt      {"config", "state_dict"} of g2v.models.dae.DAE
-        curve.parquet epoch, train_loss, val_loss
-        (with dae.enabled false, the paper's "without DAE" ablation, only disabled.json: later stages use the
-        135-D features as they are)
+Writes: see WRITES["dae"] in g2v/pipeline.py (`g2v dag`); model.pt holds a g2v.models.dae.DAE. With dae.enabled
+        false (the paper's "without DAE" ablation) only disabled.json: later stages use the 135-D features as
+        they are.
 """
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """encode: every frame of every clip through the DAE encoder.
 
 Reads:  preprocess (frames.parquet), dae (model.pt, or disabled.json); params `encode`.
-Writes: latents.parquet  clip, split, mirrored, frame, latent (40 x float32; the 135-D features themselves when
-                         the DAE is disabled)
+Writes: see WRITES["encode"] in g2v/pipeline.py (`g2v dag`); latent is 40 x float32, the 135-D features
+        themselves when the DAE is disabled.
 """
 from __future__ import annotations
 

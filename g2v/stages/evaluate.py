@@ -6,14 +6,10 @@ Reads:  ingest (clips.parquet, words.parquet, skeletons.json, relation.json for 
         tokens), the systems generate (as "proposed"), baseline_bt, baseline_mean, baseline_random
         (poses.parquet each, g2v/systems.py), fgd_extractor (model.pt); training curves (curve.parquet) of dae,
         vqvae, translator, fgd_extractor and baseline_bt where they exist; params `evaluate`.
-Writes: metrics.parquet     system, metric, value, std (NaN where a metric has no spread over clips)
-        metrics.json        {"metrics": {system: {metric: {"value", "std"}}}, "planted": {system: detail},
-                            "info": {...}}
-        histograms.parquet  system, kind (velocity | acceleration), bin_start, bin_end, count
-        tokens.parquet      system, clip, chunk, token (the VQ-VAE's token of each non-overlapping chunk)
-        report.md           Table I, notes, and the PNGs (and video) below by relative path
-        velocity_histogram.png, acceleration_histogram.png, codebook_usage.png, training_curves.png,
-        video.mp4 (video.gif when MP4 writing fails; none with `evaluate.video: false`)
+Writes: see WRITES["evaluate"] in g2v/pipeline.py (`g2v dag`). metrics.parquet's std is NaN where a metric has
+        no spread over clips; metrics.json is {"metrics": {system: {metric: {"value", "std"}}}, "planted":
+        {system: detail}, "info": {...}}; tokens.parquet holds the VQ-VAE's token of each non-overlapping
+        chunk; report.md shows the PNGs (and video) by relative path; no video with `evaluate.video: false`.
 
 Every system's motion, ground truth included, goes through the same path: rotations (F, 15, 3, 3) -> joint
 positions by forward kinematics of the clip's own skeleton (g2v.motion.canonical), and rotations -> features ->

@@ -2,9 +2,9 @@
 
 Reads:  preprocess (positions.parquet: clip, split, mirrored, frame, positions[3*J] in the file's units, root at
         the origin); params `fgd_extractor`.
-Writes: model.pt       {"config", "state_dict"} of g2v.models.fgd.FGDExtractor, the training windows' per-channel
-                       mean and std included (buffers of the state dict, g2v.models.checkpoint)
-        curve.parquet  epoch, train_loss, val_loss (L1 + velocity L1, normalised units)
+Writes: see WRITES["fgd_extractor"] in g2v/pipeline.py (`g2v dag`); model.pt holds a g2v.models.fgd.FGDExtractor,
+        the training windows' per-channel mean and std included (buffers of the state dict), and curve's losses
+        are L1 + velocity L1 in normalised units.
 Windows of `window` frames every `stride` frames are cut inside each clip, never across two: training windows
 from the training split (mirrored copies too, they are real motion), validation windows from the validation
 split. Its key depends only on preprocess and these params, so every evaluation reuses one extractor and FGDs

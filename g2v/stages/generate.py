@@ -2,10 +2,9 @@
 
 Reads:  ingest (clips, words, skeletons), preprocess (standardiser, clips, frames for retrieval), dae, vqvae,
         chunk (training chunks' tokens), translator; params `generate`.
-Writes: bvh/<clip>.bvh    the clip's whole duration at the target fps, in the corpus skeleton and rotation orders
-        poses.parquet     clip, frame, time, rotations (135 x float32: the 15 joints' 3x3 matrices, row-major)
-        tokens.parquet    clip, window, start_chunk, tokens (list<int>): the translator's windows, each starting
-                          with the previous window's last token (context carried across windows)
+Writes: see WRITES["generate"] in g2v/pipeline.py (`g2v dag`); each BVH is the clip's whole duration in the
+        corpus skeleton and rotation orders, and each of tokens.parquet's windows starts with the previous
+        window's last token (context carried across windows).
 """
 from __future__ import annotations
 

@@ -2,15 +2,11 @@
 
 Reads:  params `data`; the corpus's BVH and transcript files and its relation.json if any (hashed by content
         for the key).
-Writes: clips.parquet   clip, split, motion_file, motion_sha256, transcript_file, transcript_sha256, fps, frames,
-                        duration, skeleton, n_words
-        words.parquet   clip, word, norm, start, end (seconds; one row per normalised word)
-        motion/<clip>.parquet  one float64 column per BVH channel ("Joint.Channel"), the file's values
-        skeletons.json  skeleton id -> joints (name, parent, offset, channels, end site)
-        units.json      clip -> the key of its ingest.clip unit (g2v/perclip.py), which did the clip's work
-        demo_corpus/    only for the built-in demo corpus: the generated files (spec data.demo.spec)
-        relation.json   only for a planted corpus (the built-in demo, or a folder holding a relation.json
-                        written by g2v.demo): the planted relation, checked against the clips
+Writes: see WRITES["ingest"] in g2v/pipeline.py (`g2v dag`). A motion table's columns are "Joint.Channel", the
+        file's values; units.json points at the ingest.clip units (g2v/perclip.py) that did each clip's work;
+        demo_corpus/ holds the built-in demo corpus (spec data.demo.spec); relation.json is there for a planted
+        corpus (the built-in demo, or a folder holding a relation.json written by g2v.demo), checked against
+        the clips.
 """
 from __future__ import annotations
 

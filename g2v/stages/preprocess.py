@@ -1,15 +1,11 @@
 """preprocess: raw motion -> the model's frames: 15 joints as 3x3 matrices at the target fps, standardised.
 
 Reads:  ingest (clips.parquet, motion/<clip>.parquet, skeletons.json); params `preprocess`.
-Writes: frames.parquet     clip, split, mirrored, frame, time, features (135 x float32, standardised), centred
-                           (the same with each clip's posture moved to the training mean, preprocess.posture:
-                           what the models learn; g2v/motion/posture.py)
-        posture.json       the posture method and its window in frames
-        positions.parquet  clip, split, mirrored, frame, positions (3 x J float32: canonical joints the skeleton
-                           has, in the file's units, root at the origin) for the kinematic metrics
-        clips.parquet      clip, split, mirrored, skeleton, frames, duration (at the target fps)
-        standardiser.npz   method, mean, scale (fitted on the training split)
-        joint_map.json     {"maps": skeleton id -> resolved joint map, "positions_joints": [...]}
+Writes: see WRITES["preprocess"] in g2v/pipeline.py (`g2v dag`). features are 135 x float32, standardised;
+        centred is the same with each clip's posture moved to the training mean (preprocess.posture,
+        g2v/motion/posture.py); positions are 3 x J float32 of the canonical joints the skeleton has, in the
+        file's units, root at the origin; standardiser.npz holds method, mean, scale; joint_map.json is
+        {"maps": skeleton id -> resolved joint map, "positions_joints": [...]}.
 Mirrored copies (preprocess.mirror) are added for training clips only, as clips named "<clip>~mirror".
 """
 from __future__ import annotations

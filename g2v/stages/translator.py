@@ -2,9 +2,8 @@
 
 Reads:  chunk (windows.parquet, tokens.json: codebook size and chunk length, token_distances.npy for soft
         targets); params `translator` (+ the word-vector file for `fasttext:PATH`, by content).
-Writes: model.pt       {"config", "state_dict"} of g2v.models.translator.Translator
-        vocab.json     the word vocabulary (built on the training windows)
-        curve.parquet  epoch, train_loss, val_loss, val_token_acc, val_bleu4
+Writes: see WRITES["translator"] in g2v/pipeline.py (`g2v dag`); model.pt holds a
+        g2v.models.translator.Translator.
 Early stopping and the kept epoch go by the free-running validation token accuracy (`translator.monitor`
 when params.yaml has it, else val_token_acc), not the teacher-forced CE: on the demo corpus the CE is
 lowest after 1-5 epochs, while the model still predicts the marginal token distribution, and that epoch

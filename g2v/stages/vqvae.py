@@ -1,9 +1,8 @@
 """vqvae: the sequence-level VQ-VAE over n-frame chunks of DAE latents (the gesture codebook).
 
 Reads:  encode (latents.parquet); params `vqvae`.
-Writes: model.pt       {"config", "state_dict"} of g2v.models.vqvae.VQVAE (KMeans centres included for the
-                       "none" quantiser)
-        curve.parquet  epoch, train_recon, val_recon, train_ppl, val_ppl, ...
+Writes: see WRITES["vqvae"] in g2v/pipeline.py (`g2v dag`); model.pt holds a g2v.models.vqvae.VQVAE (KMeans
+        centres included for the "none" quantiser).
 Training chunks are cut with `vqvae.stride` inside each clip (never across clips); validation chunks likewise
 from the validation clips.
 """
