@@ -154,3 +154,5 @@ runtime:                     # not part of any key: how to run, not what to comp
   device: cpu                # cpu | cuda | auto (cuda when available)
   progress: true             # progress bars on a terminal
   max_generate_seconds: 600.0  # `g2v generate`: the longest utterance (text or transcript) it accepts, seconds
+  storage_options: {}        # a remote --store: passed to fsspec (s3fs: endpoint_url, profile, anon, client_kwargs, ...)
+  lease_seconds: 60.0        # a remote --store: a lock or claim whose holder stops renewing it expires after this

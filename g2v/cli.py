@@ -47,12 +47,12 @@ def cmd_run(args) -> int:
         return 0
     from g2v.engine.prefect_env import configure
     plan.store.ensure()  # Prefect's home goes inside: the store (and its marker) must exist first
-    configure(plan.store.root / ".prefect")
+    configure(plan.store.root / ".prefect")  # for a remote store: its local mirror
     from flows.full_pipeline import full_pipeline
     # Claimed from now, not only once the flow starts: Prefect's start-up takes seconds, in which a gc could
     # remove what this run is about to reuse.
     with plan.store.claim(plan.artifacts):
-        full_pipeline(params_file=args.params, overrides=args.overrides, store=str(plan.store.root),
+        full_pipeline(params_file=args.params, overrides=args.overrides, store=plan.store.location,
                       until=args.until, force=args.force)
     print(f"done in {time.perf_counter() - t0:.2f}s")
     return 0
@@ -81,24 +81,22 @@ def _size(n: float) -> str:
 
 
 def cmd_artifacts(args) -> int:
-    from g2v.engine.store import read_manifest
     plan = _open(args)
     current = {name: sp.key for name, sp in plan.stages.items()}
     any_ = False
     for stage, art in plan.store.stored():
-        m = read_manifest(art) or {}
+        m = plan.store.manifest(stage, art.name) or {}
         size = sum(f.get("size", 0) for f in m.get("files", []))
         mark = "current" if current.get(stage, "")[:len(art.name)] == art.name else ""
         when = m.get("finished", "incomplete")
         print(f"{stage:<16} {art.name}  {when:<25} {_size(size):>10}  {mark}")
         any_ = True
     if not any_:
-        print(f"no artifacts in {plan.store.root}")
+        print(f"no artifacts in {plan.store.location}")
     return 0
 
 
 def cmd_show(args) -> int:
-    from g2v.engine.store import read_manifest
     plan = _open(args)
     if args.stage not in plan.stages:
         raise ParamError(f"unknown stage '{args.stage}' (stages: {', '.join(plan.order)})")
@@ -106,18 +104,19 @@ def cmd_show(args) -> int:
     art = plan.store.path(args.stage, sp.key)
     verdict = plan.store.check(args.stage, sp.key)
     if verdict.state == "missing":
-        link = plan.store.latest(args.stage)
-        if not link.exists():
+        pointed = plan.store.latest_pointer(args.stage)
+        if pointed is None or plan.store.manifest(args.stage, pointed) is None:
             print(f"{args.stage}: no artifact yet; run `g2v run full-pipeline --until {args.stage}`")
             return 1
-        art = link.resolve()
+        art = plan.store.path(args.stage, pointed)
         verdict = plan.store.check_dir(art)
         print(f"(the current params' artifact is missing; showing the last run's)")
     if not verdict.ok:
         # Reading a damaged Parquet file ends in a Thrift error that says nothing about why.
         print(f"{args.stage} {art.name}: {verdict.reason}; `g2v run full-pipeline` sets it aside and recomputes it")
         return 1
-    m = read_manifest(art) or {}
+    m = plan.store.manifest(args.stage, art.name) or {}
+    art = plan.store.local_dir(args.stage, art.name)
     print(f"{args.stage}  {m.get('key', '')[:16]}  {art}")
     if m.get("metrics"):
         print("metrics: " + ", ".join(f"{k}={v}" for k, v in m["metrics"].items()))
@@ -147,7 +146,7 @@ def cmd_gc(args) -> int:
     if found.kept_claimed:
         print(f"kept {found.kept_claimed} artifacts that a running `g2v run` or experiment has claimed")
     if found.damaged:
-        size = sum(p.stat().st_size for d in found.damaged for p in d.rglob("*") if p.is_file())
+        size = plan.store.damaged_bytes()
         print(f"{len(found.damaged)} damaged artifacts set aside in {plan.store.damaged_dir} "
               f"({_size(size)}): never removed by gc; delete them by hand once looked at")
     if not found.removed:
@@ -159,13 +158,13 @@ def cmd_gc(args) -> int:
 
 
 def cmd_verify(args) -> int:
-    from g2v.engine.session import default_store
-    from g2v.engine.store import Store
+    from g2v.engine.session import default_store, runtime_params
+    from g2v.engine.location import open_store
     from g2v.engine.verify import verify_store
     if args.stage is not None:
         from g2v.pipeline import stage
         stage(args.stage)  # an unknown name is an error that names the nearest
-    store = Store(args.store or default_store())
+    store = open_store(args.store or default_store(), runtime_params(args.params))
     t0 = time.perf_counter()
     checked = verify_store(store, args.stage)
     bad = [c for c in checked if not c.verdict.ok]
@@ -181,6 +180,26 @@ def cmd_verify(args) -> int:
         print("`g2v run full-pipeline` recomputes the damaged artifacts it needs and moves each to "
               f"{store.damaged_dir}")
     return 1 if bad else 0
+
+
+def cmd_push_pull(args) -> int:
+    from g2v.engine.location import open_store
+    from g2v.engine.session import default_store, runtime_params
+    from g2v.engine.sync import transfer
+    runtime = runtime_params(args.params)
+    local = open_store(args.store or default_store(), runtime)
+    other = open_store(args.remote, runtime)
+    src, dst = (local, other) if args.command == "push" else (other, local)
+    t0 = time.perf_counter()
+    done = transfer(src, dst)
+    for stage, key16, size in done.moved:
+        print(f"{args.command}ed {stage}/{key16}  {_size(size)}")
+    for stage, key16, why in done.skipped:
+        print(f"skipped {stage}/{key16}: {why}")
+    total = sum(size for _, _, size in done.moved)
+    print(f"{len(done.moved)} artifacts moved ({_size(total)}), {done.present} already in {dst.location} "
+          f"({time.perf_counter() - t0:.2f}s)")
+    return 1 if done.skipped else 0
 
 
 def _utterance(args, plan) -> tuple[list[str], list[float], list[float], float]:
@@ -255,11 +274,11 @@ def cmd_serve(args) -> int:
 def cmd_report(args) -> int:
     from g2v.report.tables import print_report
     plan = _open(args)
-    link = plan.store.latest("evaluate")
-    if not link.exists():
+    art = plan.store.latest_dir("evaluate")
+    if art is None:
         print("g2v: no evaluation yet: run `g2v run full-pipeline`", file=sys.stderr)
         return 1
-    print(print_report(link.resolve()))
+    print(print_report(art))
     return 0
 
 
@@ -297,8 +316,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("verify", help="re-read every artifact's files and compare them with their hashes")
     p.add_argument("--stage", help="only this stage's artifacts")
+    p.add_argument("--params", metavar="FILE", help="params file, for runtime.storage_options (default: ./params.yaml)")
     p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
     p.set_defaults(func=cmd_verify)
+
+    for name, direction in (("push", "from the local store to REMOTE"), ("pull", "from REMOTE into the local store")):
+        p = sub.add_parser(name, help=f"copy artifacts {direction}, only those the other side lacks")
+        p.add_argument("remote", help="the other store: s3://bucket/prefix, another fsspec URL, or a path")
+        p.add_argument("--store", default=None, help="the local store (default: ./artifacts or $G2V_STORE)")
+        p.add_argument("--params", metavar="FILE", help="params file, for runtime.storage_options")
+        p.set_defaults(func=cmd_push_pull)
 
     p = sub.add_parser("generate", help="text (or a transcript) -> a BVH, with the last run's models")
     p.add_argument("--text", help="what the agent says")

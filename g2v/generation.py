@@ -158,38 +158,35 @@ def resolve_models(store, key: str | None = None) -> dict[str, Path]:
     """Artifact dirs of the models behind one translator: the last run's, or the one a key prefix names
     (a translator or generate key). Follows the manifests' input keys upstream; every artifact found must
     still match its content hashes."""
-    from g2v.engine.store import read_manifest
-
     def find(stage: str, prefix: str) -> Path | None:
-        hits = [p for p in (store.root / stage).glob(prefix[:16] + "*") if store.check_dir(p).ok] \
-            if (store.root / stage).is_dir() else []
-        return hits[0] if len(hits) == 1 else None
+        hits = [art for s, art in store.stored() if s == stage and art.name.startswith(prefix[:16])
+                and store.check_dir(art).ok]
+        return store.local_dir(stage, hits[0].name) if len(hits) == 1 else None
 
     if key is None:
-        link = store.latest("translator")
-        if not link.exists() or not store.check_dir(link.resolve()).ok:
-            raise FileNotFoundError(f"no trained translator in {store.root}: train one with "
+        pointed = store.latest_pointer("translator")
+        if pointed is None or not store.check_dir(store.path("translator", pointed)).ok:
+            raise FileNotFoundError(f"no trained translator in {store.location}: train one with "
                                     "`g2v run full-pipeline --until translator` (or the whole pipeline)")
-        translator = link.resolve()
+        translator = store.local_dir("translator", pointed)
     else:
         translator = find("translator", key)
         if translator is None and (gen := find("generate", key)) is not None:
-            translator = find("translator", read_manifest(gen)["inputs"]["translator"])
+            translator = find("translator", store.manifest("generate", gen.name)["inputs"]["translator"])
         if translator is None:
             raise FileNotFoundError(f"no single finished translator or generate artifact matches key '{key}' "
-                                    f"in {store.root} (see `g2v artifacts`)")
+                                    f"in {store.location} (see `g2v artifacts`)")
     dirs = {"translator": translator}
     todo = ["translator"]
     while todo:
         stage = todo.pop()
-        for name, k in read_manifest(dirs[stage])["inputs"].items():
+        for name, k in store.manifest(stage, dirs[stage].name)["inputs"].items():
             if name not in dirs:
-                path = store.path(name, k)
                 verdict = store.check(name, k)
                 if not verdict.ok:
                     raise FileNotFoundError(f"{name} artifact {k[:8]} behind translator "
                                             f"{translator.name[:8]}: {verdict.reason}; rerun the pipeline")
-                dirs[name] = path
+                dirs[name] = store.local_dir(name, k)
                 todo.append(name)
     return {s: dirs[s] for s in MODEL_STAGES}
 

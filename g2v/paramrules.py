@@ -325,3 +325,17 @@ class JointMap(Rule):
                 if v is not None and not isinstance(v, str):
                     raise RuleError(f"{k}: {_type_word(v)}, not a joint name or null", self.allowed)
         return value
+
+
+class Options(Rule):
+    """Keyword arguments handed on to a library as they are (fsspec's storage options): string keys."""
+
+    allowed = "a mapping of option names to values"
+
+    def _check(self, value: Any) -> dict:
+        if not isinstance(value, dict):
+            raise RuleError(f"{_type_word(value)}, not a mapping", self.allowed)
+        for k in value:
+            if not isinstance(k, str):
+                raise RuleError(f"option name {describe(k)} is not a string", self.allowed)
+        return value

@@ -23,7 +23,7 @@ from g2v.params_schema import CROSS_CHECKS, RULES
 DEFAULT_PARAMS = Path(__file__).resolve().parent.parent / "params.yaml"
 
 # Keys whose default is a mapping the user fills freely (a joint map, say): any keys are allowed below them.
-OPEN_MAPPINGS = {"preprocess.custom_joint_map"}
+OPEN_MAPPINGS = {"preprocess.custom_joint_map", "runtime.storage_options"}
 
 
 class _Loader(yaml.SafeLoader):

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Callable, NamedTuple
 
 from g2v.paramrules import (AutoOr, Bool, Choice, CountOrNames, Float, Int, JointMap, Nullable, OddOrOff, OneOf,
-                            Pattern, Rule, Str, WordVectors)
+                            Options, Pattern, Rule, Str, WordVectors)
 
 SEED = Int(min=0)
 POSITIVE = Int(min=1)
@@ -153,6 +153,8 @@ RULES: dict[str, Rule] = {
     "runtime.device": OneOf(Choice("cpu", "cuda", "auto"), Pattern(r"cuda:\d+", "cuda:N", "cuda:0")),
     "runtime.progress": Bool(),
     "runtime.max_generate_seconds": Float(above=0),
+    "runtime.storage_options": Options(),
+    "runtime.lease_seconds": Float(min=1),
 }
 
 

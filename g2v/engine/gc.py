@@ -17,18 +17,14 @@ from g2v.engine.store import KEY_CHARS, Store
 class Collection:
     removed: list[tuple[str, Path, int]] = field(default_factory=list)   # (stage, artifact, bytes)
     kept_claimed: int = 0
-    damaged: list[Path] = field(default_factory=list)                     # set aside earlier; never removed
-
-
-def _size(path: Path) -> int:
-    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    damaged: list = field(default_factory=list)          # set aside earlier (paths or URLs); never removed
 
 
 def collect(plan: Plan, remove: bool) -> Collection:
     """What the plan's params no longer reach; removed when `remove` (else only listed)."""
     store: Store = plan.store
     out = Collection(damaged=store.damaged())
-    if not store.root.is_dir() or not any(store.stored()):
+    if not any(store.stored()):
         return out  # nothing to collect, and no reason to create a lock file in a new folder
     current = {(name, key[:KEY_CHARS]) for name, key in plan.artifacts}
     with store.store_lock():
@@ -39,7 +35,7 @@ def collect(plan: Plan, remove: bool) -> Collection:
             if (stage, art.name) in claimed:
                 out.kept_claimed += 1
                 continue
-            out.removed.append((stage, art, _size(art)))
+            out.removed.append((stage, art, store.artifact_bytes(art)))
             if remove:
                 store.remove(art)
     return out

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from importlib import import_module
 from pathlib import Path
@@ -18,7 +17,6 @@ from g2v import pipeline
 from g2v.engine import codehash
 from g2v.engine.codehash import code_files, code_hash
 from g2v.engine.filehash import FileHasher
-from g2v.engine.contents import load_manifest
 from g2v.engine.store import KEY_CHARS, Store
 
 
@@ -134,14 +132,14 @@ def stale_reasons(plan: Plan, name: str) -> list[str]:
         return []
     if verdict.state != "missing":
         return [verdict.reason]
-    link = plan.store.latest(name)
-    if not link.is_symlink() and not link.exists():
+    pointed = plan.store.latest_pointer(name)
+    if pointed is None:
         return ["artifact missing (never run)"]
-    last, problem = load_manifest(link)
+    last, problem = plan.store.load_manifest_of(name, pointed)
     if problem is not None:
         return [f"artifact missing; the last run's manifest is unreadable: {problem}"]
     if last is None:
-        same = link.is_symlink() and Path(os.readlink(link)).name == sp.key[:KEY_CHARS]
+        same = pointed == sp.key[:KEY_CHARS]
         return ["artifact missing (deleted)" if same else
                 "artifact missing (the last run's artifact is gone too: nothing to compare with)"]
     reasons: list[str] = []

@@ -113,7 +113,7 @@ def execute(plan: Plan, name: str, force: bool = False,
         tmp = store.new_tmp(name, sp.key)
         ctx = StageContext(
             stage=name, key=sp.key, params=sp.section_params,
-            inputs={i: store.path(i, k) for i, k in sp.inputs.items()}, out=tmp,
+            inputs={i: store.local_dir(i, k) for i, k in sp.inputs.items()}, out=tmp,
             runtime=dict(plan.params.get("runtime", {})),
         )
         if on_context is not None:

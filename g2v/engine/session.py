@@ -5,7 +5,7 @@ import os
 from pathlib import Path
 
 from g2v.engine.plan import Plan, build_plan
-from g2v.engine.store import Store
+from g2v.engine.location import open_store
 from g2v.params import load_params
 
 
@@ -24,4 +24,9 @@ def open_plan(params_file: str | Path | None, overrides: list[str], store: str |
     if params_file is None:
         params_file = default_params_file()
     params = load_params(params_file, overrides)
-    return build_plan(params, Store(store or default_store()), until=until)
+    return build_plan(params, open_store(store or default_store(), params.get("runtime")), until=until)
+
+
+def runtime_params(params_file: str | Path | None = None) -> dict:
+    """The runtime section (storage options, lease length) for commands that open a store without a plan."""
+    return load_params(params_file or default_params_file(), []).get("runtime", {})

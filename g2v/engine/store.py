@@ -49,6 +49,11 @@ class Store:
         self.root = Path(root).resolve()
         self._created = False
 
+    @property
+    def location(self) -> str:
+        """What --store names, to hand to another process (the remote store's is its URL)."""
+        return str(self.root)
+
     # --- paths -------------------------------------------------------------------------------------------
     def path(self, stage: str, key: str) -> Path:
         return self.root / stage / key[:KEY_CHARS]
@@ -137,6 +142,30 @@ class Store:
     def latest_manifest(self, stage: str) -> dict | None:
         link = self.latest(stage)
         return read_manifest(link) if link.exists() else None
+
+    def local_dir(self, stage: str, key: str) -> Path:
+        """The artifact's files on this machine: here, where they are."""
+        return self.path(stage, key)
+
+    def latest_pointer(self, stage: str) -> str | None:
+        """The key (16 hex digits) `latest/<stage>` points at, or None when there is no pointer."""
+        link = self.latest(stage)
+        if link.is_symlink():
+            return Path(os.readlink(link)).name
+        return link.resolve().name if link.exists() else None
+
+    def load_manifest_of(self, stage: str, key16: str) -> tuple[dict | None, str | None]:
+        return load_manifest(self.root / stage / key16)
+
+    def latest_dir(self, stage: str) -> Path | None:
+        link = self.latest(stage)
+        return link.resolve() if link.exists() else None
+
+    def artifact_bytes(self, art: Path) -> int:
+        return sum(p.stat().st_size for p in art.rglob("*") if p.is_file())
+
+    def damaged_bytes(self) -> int:
+        return sum(p.stat().st_size for d in self.damaged() for p in d.rglob("*") if p.is_file())
 
     def stored(self) -> Iterator[tuple[str, Path]]:
         """(stage, directory) of every artifact: `<stage>/<16 hex digits>/`, nothing else."""

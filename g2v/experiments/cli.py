@@ -82,15 +82,15 @@ def definition_from_args(args):
 
 
 def cmd_experiment(args) -> int:
-    from g2v.engine.session import default_store
-    from g2v.engine.store import Store
+    from g2v.engine.location import open_store
+    from g2v.engine.session import default_store, runtime_params
     from g2v.experiments.presets import PRESETS
     from g2v.experiments.run import ExperimentRun, list_points
 
     if args.workers is not None and args.workers < 1:
         raise ParamError(f"--workers {args.workers}: expected a positive number of points at a time")
     folder, definition = definition_from_args(args)
-    store = Store(args.store or default_store())
+    store = open_store(args.store or default_store(), runtime_params(args.params))
     if args.list:
         for line in list_points(definition, folder, store):
             print(line)
@@ -101,7 +101,7 @@ def cmd_experiment(args) -> int:
     with folder.lock():
         experiment.start(force_new=args.force_new)
         mode = f"{args.workers} at a time through Prefect" if args.workers else "one after another, no Prefect"
-        print(f"experiment {folder.name}: {len(experiment.points)} points, {mode}; store {store.root}",
+        print(f"experiment {folder.name}: {len(experiment.points)} points, {mode}; store {store.location}",
               flush=True)
         failed = experiment.run(args.workers)
     return 1 if failed else 0

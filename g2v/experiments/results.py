@@ -63,7 +63,7 @@ def point_metrics(plan: Plan) -> dict[str, float]:
     """The metrics of one point's finished artifacts ({} while its last stage is missing)."""
     store = plan.store
     if "evaluate" in plan.stages and store.is_complete("evaluate", plan.key("evaluate")):
-        table = store.path("evaluate", plan.key("evaluate")) / "metrics.parquet"
+        table = store.local_dir("evaluate", plan.key("evaluate")) / "metrics.parquet"
         if table.is_file():
             out: dict[str, float] = {}
             for r in pd.read_parquet(table).itertuples(index=False):

@@ -133,7 +133,7 @@ def child_env(workers: int) -> dict[str, str]:
 
 def run_in_child(pp: PlannedPoint, workers: int) -> PointOutcome:
     """The parallel path: the point's stages in `python -m g2v.experiments.worker`."""
-    job = {"params": pp.params, "store": str(pp.plan.store.root), "until": pp.until}
+    job = {"params": pp.params, "store": pp.plan.store.location, "until": pp.until}
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "g2v.experiments.worker"], input=json.dumps(job, default=str),
                           capture_output=True, text=True, env=child_env(workers))
@@ -201,7 +201,7 @@ class ExperimentRun:
             "name": self.folder.name,
             "created": old.get("created", now_iso()),
             "updated": now_iso(),
-            "store": str(self.store.root),
+            "store": self.store.location,
             "definition": self.definition.to_json(),
             "points": [self._point_entry(pp, old_points.get(pp.point.name)) for pp in self.points],
             "runs": old.get("runs", []),
@@ -303,5 +303,5 @@ def list_points(definition: Definition, folder: ExperimentDir, store: Store) -> 
         state = "done" if is_done(pp.plan) else "pending"
         lines.append(f"[{pp.index + 1}/{len(points)}] {state:<8} {pp.label}")
     n_done = sum(is_done(pp.plan) for pp in points)
-    lines.append(f"{n_done} of {len(points)} points done (store {store.root})")
+    lines.append(f"{n_done} of {len(points)} points done (store {store.location})")
     return lines

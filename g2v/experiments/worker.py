@@ -24,13 +24,14 @@ ERROR_PREFIX = "G2V-ERROR "
 def run_job(job: dict) -> None:
     from g2v.engine.plan import build_plan
     from g2v.engine.runner import run_stages
-    from g2v.engine.store import Store
+    from g2v.engine.location import open_store
 
     def report(r) -> None:
         line = {"stage": r.stage, "key": r.key, "status": r.status, "seconds": round(r.seconds, 3)}
         print(STAGE_PREFIX + json.dumps(line), flush=True)
 
-    run_stages(build_plan(job["params"], Store(job["store"]), until=job.get("until")), report=report)
+    store = open_store(job["store"], job["params"].get("runtime"))
+    run_stages(build_plan(job["params"], store, until=job.get("until")), report=report)
 
 
 def main() -> int:

@@ -37,20 +37,20 @@ def names_a_run(params_file: str | None, overrides: list[str]) -> bool:
 
 def load_service(opts: ServeOptions) -> "MotionService":
     from g2v.engine.session import default_params_file, default_store
-    from g2v.engine.store import Store
+    from g2v.engine.location import open_store
     from g2v.params import load_params
     from g2v.serve.motion import MotionService
 
     params = load_params(opts.params_file if opts.params_file is not None else default_params_file(),
                          opts.overrides)
-    store = Store(opts.store or default_store())
+    store = open_store(opts.store or default_store(), params.get("runtime"))
     key = opts.key
     if key is None and names_a_run(opts.params_file, opts.overrides):
         from g2v.engine.plan import build_plan
         # Only keys are computed; like every g2v command this may refresh the store's .cache of file hashes.
         key = build_plan(params, store, until="translator").stages["translator"].key
         if not store.is_complete("translator", key):
-            raise FileNotFoundError(f"the translator these params train ({key[:8]}) is not in {store.root}: "
+            raise FileNotFoundError(f"the translator these params train ({key[:8]}) is not in {store.location}: "
                                     "train it with `g2v run full-pipeline --until translator` and the same "
                                     "--params/--set")
     return MotionService.load(store, key, params["generate"], opts.max_seconds)
