@@ -218,7 +218,7 @@ class RemoteStore:
                 unknown.append(f)
         if unknown and not incomplete:
             art = self.path(stage, key16)
-            self.objects.download([f"{stage}/{key16}/{f['path']}" for f in unknown], art)
+            self.objects.download([f"{stage}/{key16}/{f['path']}" for f in unknown], self.root)
             for f in unknown:
                 if file_digest(art / f["path"]) != f[HASH]:
                     damaged.append(f["path"])
@@ -245,7 +245,7 @@ class RemoteStore:
             want = [f["path"] for f in manifest.get("files", [])
                     if not (art / f["path"]).is_file() or (art / f["path"]).stat().st_size != f.get("size")
                     or file_digest(art / f["path"]) != f.get(HASH)]
-            self.objects.download([f"{stage}/{key16}/{p}" for p in want], art)
+            self.objects.download([f"{stage}/{key16}/{p}" for p in want], self.root)
             check_artifact(art, None, self._local_stamps(art))
         return art
 
