@@ -175,10 +175,11 @@ def test_the_lease_of_a_dead_holder_expires_and_the_key_is_computed(bucket, tmp_
 class _StripConditional(http.server.BaseHTTPRequestHandler):
     """A proxy in front of the S3 endpoint that drops If-None-Match: a backend that ignores create-only."""
     upstream = ("127.0.0.1", 0)
+    protocol_version = "HTTP/1.1"   # answers the client's Expect: 100-continue before the body is read
 
     def _forward(self):
         body = self.rfile.read(int(self.headers.get("Content-Length") or 0))
-        headers = {k: v for k, v in self.headers.items() if k.lower() != "if-none-match"}
+        headers = {k: v for k, v in self.headers.items() if k.lower() not in ("if-none-match", "expect")}
         conn = http.client.HTTPConnection(*self.upstream, timeout=30)
         conn.request(self.command, self.path, body=body, headers=headers)
         resp = conn.getresponse()
