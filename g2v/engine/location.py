@@ -21,12 +21,13 @@ def local_root(location: str | Path) -> Path:
     return Path(text[len("file://"):]) if text.startswith("file://") else Path(text)
 
 
-def open_store(location: str | Path, runtime: dict[str, Any] | None = None):
-    """A Store (local) or RemoteStore for `location`; `runtime` is the params' runtime section."""
+def open_store(location: str | Path, runtime: dict[str, Any] | None = None, read_only: bool = False):
+    """A Store (local) or RemoteStore for `location`; `runtime` is the params' runtime section. `read_only`
+    (remote only; `g2v serve` has its own local read-only store): every write to the bucket is refused."""
     runtime = runtime or {}
     if not is_remote(location):
         from g2v.engine.store import Store
         return Store(local_root(location))
     from g2v.engine.remote import RemoteStore
     return RemoteStore(str(location), storage_options=runtime.get("storage_options") or {},
-                       lease_seconds=runtime.get("lease_seconds"))
+                       lease_seconds=runtime.get("lease_seconds"), read_only=read_only)

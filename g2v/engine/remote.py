@@ -45,8 +45,9 @@ class RemoteStore:
     """The same interface as g2v.engine.store.Store, on objects plus a local mirror."""
 
     def __init__(self, url: str, storage_options: dict | None = None, lease_seconds: float | None = None,
-                 mirror: Path | None = None):
+                 mirror: Path | None = None, read_only: bool = False):
         self.location = url.rstrip("/")
+        self.read_only = read_only
         self.objects = Objects(self.location, storage_options)
         self.root = (mirror or mirror_for(self.location)).resolve()   # the local mirror
         self.lease_seconds = float(lease_seconds or DEFAULT_LEASE_SECONDS)
@@ -116,6 +117,8 @@ class RemoteStore:
         """Before the first write: the prefix is checked, create-only writes are probed, the marker made."""
         if self._created:
             return
+        if self.read_only:
+            raise PermissionError(f"{self.location}: opened read-only (g2v serve); nothing is written to it")
         self.check_own()
         self.objects.probe_create_only()
         if not self.is_marked():
