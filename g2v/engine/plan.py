@@ -109,7 +109,9 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
     if store.is_marked():  # a folder that is not (yet) a store gets no .cache of ours
         hasher.save()
         codehash.save_import_cache(store.cache_dir / "imports.json")
-    return Plan(params, store, planned)
+    plan = Plan(params, store, planned)
+    store.prefetch(plan.artifacts)   # a remote store lists these artifacts' folders at once
+    return plan
 
 
 def available_stages() -> tuple[pipeline.Stage, ...]:

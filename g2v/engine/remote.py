@@ -12,8 +12,13 @@ the first write (g2v/engine/objects.py).
 Stages read and write local files. Each machine keeps a mirror of the artifacts it used (G2V_CACHE, by default
 ~/.cache/g2v/stores/<hash of the URL>/), with the engine's machine-local `.cache/` (raw-file hashes, import
 cache, stat stamps) and Prefect's home. An object is trusted without being read again when its (size, ETag)
-is the one it had when its bytes were last hashed: the remote counterpart of the local stat cache. A fully
-cached run therefore costs one listing of the store and no downloads.
+is the one it had when its bytes were last hashed: the remote counterpart of the local stat cache.
+
+Requests: a process lists only the folders it reads. Planning asks whether the marker is there (one HEAD),
+then lists the planned artifacts' folders and latest/ in one concurrent round; a fully cached `g2v run` or
+`g2v status` makes no other request (no download, no claim: see run_stages) and writes nothing. Commands
+that look at everything (artifacts, gc, push, pull, verify) list the whole store once. Manifests are read
+from the mirror while their ETag is the one recorded, else fetched a stage's worth at a time, concurrently.
 """
 from __future__ import annotations
 
@@ -29,9 +34,13 @@ from typing import Iterable, Iterator
 
 from g2v.engine.contents import HASH, MANIFEST, Verdict, check_artifact, file_digest, remember
 from g2v.engine.lease import lease_claim, lease_lock, live_lease_claims
-from g2v.engine.objects import Objects, ObjectStat
-from g2v.engine.store import ARTIFACT_NAME, KEY_CHARS, MARKER, MARKER_TEXT, NotAStoreError, now_iso
-from g2v.pipeline import BY_NAME as STAGE_NAMES
+from g2v.engine.objects import ObjectStat, open_objects
+from g2v.engine.store import ARTIFACT_NAME, KEY_CHARS, MARKER, MARKER_TEXT, UNIT_KINDS, NotAStoreError, now_iso
+from g2v.pipeline import BY_NAME
+
+STAGE_NAMES = frozenset(BY_NAME)
+# What a store writes at its root: stage and unit folders, pointers, leases, claims, what was set aside.
+_STORE_ENTRIES = STAGE_NAMES | set(UNIT_KINDS) | {"latest", ".locks", ".claims", ".damaged"}
 
 DEFAULT_LEASE_SECONDS = 60.0
 
@@ -48,35 +57,71 @@ class RemoteStore:
                  mirror: Path | None = None, read_only: bool = False):
         self.location = url.rstrip("/")
         self.read_only = read_only
-        self.objects = Objects(self.location, storage_options)
         self.root = (mirror or mirror_for(self.location)).resolve()   # the local mirror
+        self.objects = open_objects(self.location, storage_options, cache_dir=self.root.parent)
         self.lease_seconds = float(lease_seconds or DEFAULT_LEASE_SECONDS)
-        self._listing: dict[str, ObjectStat] | None = None
         self._created = False
+        # What this process knows of the store's objects: rel -> stat, for the folders listed so far ("" for
+        # the whole store). A command lists what it reads, folder by folder and concurrently (a run or status:
+        # the plan's artifacts and latest/), or everything once (artifacts, gc, push, pull).
+        self._objects: dict[str, ObjectStat] = {}
+        self._listed: set[str] = set()
+        self._marked: bool | None = None
 
     def __repr__(self) -> str:
         return f"RemoteStore({self.location!r})"
 
     # --- the listing -----------------------------------------------------------------------------------------
+    def _marker_present(self) -> bool:
+        if "" in self._listed:
+            return MARKER in self._objects
+        try:
+            self.objects.stat(MARKER)
+        except FileNotFoundError:
+            return False
+        return True
+
+    def _covered(self, prefix: str) -> bool:
+        return any(p == "" or prefix == p or prefix.startswith(p + "/") for p in self._listed)
+
+    def _list(self, prefixes: Iterable[str], again: bool = False) -> None:
+        """Lists the folders not listed yet (`again`: all of them), concurrently."""
+        todo = sorted({p.strip("/") for p in prefixes if again or not self._covered(p.strip("/"))})
+        if not todo:
+            return
+        if len(todo) == 1:
+            found = [self.objects.listing(todo[0])]
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+            self.objects.connect()   # once, before the threads share the client
+            with ThreadPoolExecutor(min(16, len(todo))) as pool:
+                found = list(pool.map(self.objects.listing, todo))
+        for prefix, fresh in zip(todo, found):
+            within = prefix + "/" if prefix else ""
+            for rel in [r for r in self._objects if r.startswith(within)]:
+                del self._objects[rel]
+            self._objects.update(fresh)
+            self._listed.add(prefix)
+
+    def prefetch(self, artifacts: Iterable[tuple[str, str]]) -> None:
+        """Lists, in one concurrent round, the folders of these (stage, key) artifacts and latest/: what a run
+        or `g2v status` then checks, without listing the rest of the store."""
+        self._list([self.rel(stage, key) for stage, key in artifacts] + ["latest"])
+
     @property
     def listing(self) -> dict[str, ObjectStat]:
         """Every object of the store, listed once per process and refreshed per artifact where it matters
         (after taking a key's lease, after writing)."""
-        if self._listing is None:
-            self._listing = self.objects.listing()
-        return self._listing
+        self._list([""])
+        return self._objects
 
     def _refresh(self, prefix: str) -> None:
-        fresh = self.objects.listing(prefix)
-        within = prefix.rstrip("/") + "/"
-        listing = self.listing
-        for rel in [r for r in listing if r.startswith(within)]:
-            del listing[rel]
-        listing.update(fresh)
+        self._list([prefix], again=True)
 
     def _under(self, prefix: str) -> dict[str, ObjectStat]:
+        self._list([prefix])
         within = prefix.rstrip("/") + "/"
-        return {rel[len(within):]: st for rel, st in self.listing.items() if rel.startswith(within)}
+        return {rel[len(within):]: st for rel, st in self._objects.items() if rel.startswith(within)}
 
     # --- paths -------------------------------------------------------------------------------------------
     @staticmethod
@@ -100,13 +145,14 @@ class RemoteStore:
 
     # --- whose folder --------------------------------------------------------------------------------------
     def is_marked(self) -> bool:
-        return MARKER in self.listing
+        if self._marked is None:
+            self._marked = self._marker_present()
+        return self._marked
 
     def check_own(self) -> None:
-        if not self.listing or self.is_marked():
+        if self.is_marked() or not self.listing:
             return
-        if all(rel.split("/", 1)[0] in STAGE_NAMES | {"latest", ".locks", ".claims", ".damaged"}
-               for rel in self.listing):
+        if all(rel.split("/", 1)[0] in _STORE_ENTRIES for rel in self.listing):
             return  # only what a store writes (a store pushed by hand without its marker)
         raise NotAStoreError(
             f"{self.location} is not a g2v artifact store: it holds objects and no {MARKER} marker (a store "
@@ -122,8 +168,8 @@ class RemoteStore:
         self.check_own()
         self.objects.probe_create_only()
         if not self.is_marked():
-            self.objects.create(MARKER, MARKER_TEXT.encode())
-            self.listing[MARKER] = ObjectStat(len(MARKER_TEXT), "")
+            self.objects.create(MARKER, MARKER_TEXT.encode())   # refused: another process made it just now
+            self._marked = True
         self.root.mkdir(parents=True, exist_ok=True)
         self._created = True
 
@@ -149,26 +195,53 @@ class RemoteStore:
         return self.cache_dir / "verified" / art.parent.name / f"{art.name}.json"
 
     # --- reading -------------------------------------------------------------------------------------------
+    def has_manifest(self, stage: str, key: str) -> bool:
+        """Whether the artifact has a manifest in the store (from the listing: no request)."""
+        return MANIFEST in self._under(self.rel(stage, key))
+
+    def _mirrored_manifest(self, stage: str, key16: str, st: ObjectStat) -> bytes | None:
+        """The mirror's copy of a manifest, if it is the copy of the object as it is now."""
+        local = self.root / stage / key16 / MANIFEST
+        if self._read_stamps(stage, key16).get(MANIFEST) == st.as_list() and local.is_file():
+            return local.read_bytes()
+        return None
+
+    def _fetch_manifests(self, stage: str, first: str) -> None:
+        """Downloads, in one concurrent batch, every manifest of `stage` the mirror lacks or holds an older
+        copy of (`first` among them): a command that reads one of a stage's manifests reads the others too
+        (status, artifacts, gc, push), and a machine new to the store then pays one round of requests."""
+        wanted = {}
+        for rel, st in list(self._objects.items()):   # the folders listed so far, not the whole store
+            parts = rel.split("/")
+            if len(parts) == 3 and parts[0] == stage and parts[2] == MANIFEST and \
+                    (parts[1] == first or self._mirrored_manifest(stage, parts[1], st) is None):
+                wanted[rel] = (parts[1], st)
+        for rel, data in self.objects.read_many(sorted(wanted)).items():
+            key16, st = wanted[rel]
+            local = self.root / rel
+            local.parent.mkdir(parents=True, exist_ok=True)
+            tmp = local.with_name(f".{MANIFEST}.{os.getpid()}.tmp")
+            tmp.write_bytes(data)
+            os.replace(tmp, local)
+            stamps = self._read_stamps(stage, key16)
+            stamps[MANIFEST] = st.as_list()
+            self._write_stamps(stage, key16, stamps)
+
     def _manifest_bytes(self, stage: str, key16: str) -> tuple[bytes | None, str | None]:
         """The manifest's bytes: the mirror's copy when the remote one is unchanged, else fetched."""
-        objs = self._under(f"{stage}/{key16}")
-        st = objs.get(MANIFEST)
+        st = self._under(f"{stage}/{key16}").get(MANIFEST)
         if st is None:
             return None, None
-        stamps = self._read_stamps(stage, key16)
-        local = self.root / stage / key16 / MANIFEST
-        if stamps.get(MANIFEST) == st.as_list() and local.is_file():
-            return local.read_bytes(), None
+        data = self._mirrored_manifest(stage, key16, st)
+        if data is not None:
+            return data, None
         try:
-            data = self.objects.read(f"{stage}/{key16}/{MANIFEST}")
-        except FileNotFoundError:
-            return None, None
+            self._fetch_manifests(stage, key16)
         except OSError as e:
             return None, f"{self.location}/{stage}/{key16}/{MANIFEST}: {e}"
-        local.parent.mkdir(parents=True, exist_ok=True)
-        local.write_bytes(data)
-        stamps[MANIFEST] = st.as_list()
-        self._write_stamps(stage, key16, stamps)
+        data = self._mirrored_manifest(stage, key16, st)
+        if data is None:   # gone since the listing (collected, set aside): missing, as for a reader on disk
+            return None, None
         return data, None
 
     def _load_manifest(self, stage: str, key16: str) -> tuple[dict | None, str | None]:
@@ -265,7 +338,7 @@ class RemoteStore:
 
     def latest_pointer(self, stage: str) -> str | None:
         """The key (16 hex digits) `latest/<stage>` points at, or None when there is no pointer."""
-        st = self.listing.get(f"latest/{stage}")
+        st = self._under("latest").get(stage)
         if st is None:
             return None
         cache = self._pointers()
@@ -302,24 +375,26 @@ class RemoteStore:
         return self.local_dir(stage, key16)
 
     def set_latest(self, stage: str, key: str) -> None:
-        self.ensure()
         key16 = key[:KEY_CHARS]
         if self.latest_pointer(stage) == key16:
-            return
+            return   # a fully cached run writes nothing
+        self.ensure()
         # A plain overwrite: a pointer is one small object, replaced whole, and readers only follow it.
         self.objects.write(f"latest/{stage}", f"{stage}/{key16}\n".encode())
         st = self.objects.stat(f"latest/{stage}")
-        self.listing[f"latest/{stage}"] = st
+        self._objects[f"latest/{stage}"] = st
         cache = self._pointers()
         cache[stage] = [st.as_list(), key16]
         self._save_pointers(cache)
 
     # --- what is stored ------------------------------------------------------------------------------------
-    def stored(self) -> Iterator[tuple[str, Path]]:
+    def stored(self, units: bool = False) -> Iterator[tuple[str, Path]]:
+        """(stage, mirror directory) of every artifact with at least one object (`units`: clip units too)."""
+        kinds = STAGE_NAMES | set(UNIT_KINDS) if units else STAGE_NAMES
         seen = set()
         for rel in sorted(self.listing):
             parts = rel.split("/")
-            if len(parts) >= 3 and parts[0] in STAGE_NAMES and ARTIFACT_NAME.fullmatch(parts[1]):
+            if len(parts) >= 3 and parts[0] in kinds and ARTIFACT_NAME.fullmatch(parts[1]):
                 if (parts[0], parts[1]) not in seen:
                     seen.add((parts[0], parts[1]))
                     yield parts[0], self.path(parts[0], parts[1])
@@ -328,11 +403,11 @@ class RemoteStore:
         return sum(st.size for st in self._under(f"{art.parent.name}/{art.name}").values())
 
     def damaged(self) -> list[str]:
-        names = {rel.split("/")[1] for rel in self.listing if rel.startswith(".damaged/") and rel.count("/") >= 2}
+        names = {rel.split("/")[0] for rel in self._under(".damaged") if "/" in rel}
         return sorted(f"{self.location}/.damaged/{n}" for n in names)
 
     def damaged_bytes(self) -> int:
-        return sum(st.size for rel, st in self.listing.items() if rel.startswith(".damaged/"))
+        return sum(st.size for st in self._under(".damaged").values())
 
     # --- locks and claims ------------------------------------------------------------------------------------
     def lock(self, stage: str, key: str) -> contextlib.AbstractContextManager[None]:
@@ -391,8 +466,9 @@ class RemoteStore:
         (tmp / MANIFEST).write_bytes(body)
         self._refresh(rel)
         objs = self._under(rel)
+        # Files of an artifact made before content hashes (no sha256: pushed as they are) get no stamp.
         self._write_stamps(stage, key16, {**{f["path"]: objs[f["path"]].as_list() + [f[HASH]]
-                                             for f in manifest["files"] if f["path"] in objs},
+                                             for f in manifest["files"] if f["path"] in objs and HASH in f},
                                           MANIFEST: objs[MANIFEST].as_list()})
         final = self.path(stage, key16)
         if final.exists():

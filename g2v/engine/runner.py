@@ -185,11 +185,31 @@ def execute(plan: Plan, name: str, force: bool = False,
 def run_stages(plan: Plan, force: Iterable[str] = (), report: Callable[[StageResult], None] | None = None
                ) -> list[StageResult]:
     """All stages in DAG order without Prefect (tests, experiments, and the nothing-to-do path of the CLI),
-    with the plan's artifacts claimed against a concurrent `g2v gc`."""
+    with the plan's artifacts claimed against a concurrent `g2v gc`.
+
+    When every stage is complete already, nothing is claimed: the run reads no artifact's files (only
+    compares them with their stamps) and only points `latest/` at them, and a claim on a remote store costs
+    a lease and a handful of requests. Otherwise the claim is taken first and every stage checked again under
+    it, so an artifact that a gc removed in between is recomputed, never read half gone."""
+    force = set(force)
+    if not force:
+        cached = []
+        for name in plan.order:
+            sp, t0 = plan.stages[name], time.perf_counter()
+            if not plan.store.is_complete(name, sp.key):
+                break
+            cached.append(StageResult(name, sp.key, "cached", time.perf_counter() - t0,
+                                      plan.store.path(name, sp.key)))
+        else:
+            for r in cached:
+                plan.store.set_latest(r.stage, r.key)
+                if report:
+                    report(r)
+            return cached
     results = []
     with plan.store.claim(plan.artifacts):
         for name in plan.order:
-            r = execute(plan, name, force=name in set(force))
+            r = execute(plan, name, force=name in force)
             plan.store.set_latest(name, r.key)
             results.append(r)
             if report:

@@ -30,6 +30,10 @@ from g2v.engine.contents import MANIFEST, Verdict, check_artifact, load_manifest
 from g2v.errors import ParamError
 from g2v.pipeline import BY_NAME as STAGE_NAMES
 
+# The clip units' kinds (g2v/perclip.py INGEST_UNIT, PREPROCESS_UNIT): named here, so that the store does not
+# import the per-clip code (and numpy) to list what it holds.
+UNIT_KINDS = ("ingest.clip", "preprocess.clip")
+
 KEY_CHARS = 16
 MARKER = ".g2v-store"
 MARKER_TEXT = ("gesture2vec-pipeline artifact store, format 1.\n"
@@ -127,6 +131,12 @@ class Store:
     def manifest(self, stage: str, key: str) -> dict | None:
         return read_manifest(self.path(stage, key))
 
+    def has_manifest(self, stage: str, key: str) -> bool:
+        return (self.path(stage, key) / MANIFEST).is_file()
+
+    def prefetch(self, artifacts: Iterable[tuple[str, str]]) -> None:
+        """Nothing to do here: a remote store lists the folders of artifacts a command is about to check."""
+
     def _stamps(self, art: Path) -> Path | None:
         # Only a store's own .cache is written to: checking a folder must never create one elsewhere.
         if not self.is_marked():
@@ -171,12 +181,14 @@ class Store:
     def damaged_bytes(self) -> int:
         return sum(p.stat().st_size for d in self.damaged() for p in d.rglob("*") if p.is_file())
 
-    def stored(self) -> Iterator[tuple[str, Path]]:
-        """(stage, directory) of every artifact: `<stage>/<16 hex digits>/`, nothing else."""
+    def stored(self, units: bool = False) -> Iterator[tuple[str, Path]]:
+        """(stage, directory) of every artifact: `<stage>/<16 hex digits>/`, nothing else (`units`: the clip
+        units' `<kind>/<key>/` too)."""
         if not self.root.is_dir():
             return
+        kinds = set(STAGE_NAMES) | set(UNIT_KINDS) if units else STAGE_NAMES
         for stage_dir in sorted(self.root.iterdir()):
-            if stage_dir.name not in STAGE_NAMES or stage_dir.is_symlink() or not stage_dir.is_dir():
+            if stage_dir.name not in kinds or stage_dir.is_symlink() or not stage_dir.is_dir():
                 continue
             for art in sorted(stage_dir.iterdir()):
                 if ARTIFACT_NAME.fullmatch(art.name) and art.is_dir() and not art.is_symlink():

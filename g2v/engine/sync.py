@@ -1,9 +1,12 @@
 """`g2v push` and `g2v pull`: artifacts copied between two stores (local and remote), like a DVC remote.
 
-Only artifacts the destination lacks (no manifest for that stage and key) move; each is checked against its
-manifest at the source first and committed at the destination the destination's way (rename locally,
-files-then-create-only-manifest remotely), under the destination's lock for that key. A `latest/` pointer is
-copied only where the destination has none, so a push never changes what another machine last ran.
+Only artifacts the destination lacks (no manifest for that stage and key) move, the clip units of ingest and
+preprocess (g2v/perclip.py) with the stages' artifacts, so that a moved store recomputes nothing a local one
+would not. Whether the destination has one is read from its listing, so a push or pull with nothing to move
+costs one listing. Each artifact that moves is checked against its manifest at the source first and committed
+at the destination the destination's way (rename locally, files-then-create-only-manifest remotely), under the
+destination's lock for that key. A `latest/` pointer is copied only where the destination has none, so a push
+never changes what another machine last ran.
 """
 from __future__ import annotations
 
@@ -31,8 +34,8 @@ def _place(src: Path, dst: Path) -> None:
 def transfer(src, dst) -> Transfer:
     out = Transfer()
     dst.check_own()
-    for stage, art in list(src.stored()):
-        if dst.manifest(stage, art.name) is not None:
+    for stage, art in list(src.stored(units=True)):
+        if dst.has_manifest(stage, art.name):
             out.present += 1
             continue
         manifest = src.manifest(stage, art.name)
@@ -43,7 +46,7 @@ def transfer(src, dst) -> Transfer:
         files = src.local_dir(stage, art.name)
         key = manifest["key"]
         with dst.lock(stage, key):
-            if dst.manifest(stage, art.name) is not None:   # another push got there first
+            if dst.has_manifest(stage, art.name):   # another push got there first
                 out.present += 1
                 continue
             tmp = dst.new_tmp(stage, key)
@@ -53,6 +56,6 @@ def transfer(src, dst) -> Transfer:
         out.moved.append((stage, art.name, verdict.bytes))
     for stage in sorted({s for s, _ in src.stored()}):
         pointed = src.latest_pointer(stage)
-        if pointed is not None and dst.latest_pointer(stage) is None and dst.manifest(stage, pointed):
+        if pointed is not None and dst.latest_pointer(stage) is None and dst.has_manifest(stage, pointed):
             dst.set_latest(stage, pointed)
     return out
