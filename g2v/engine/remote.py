@@ -84,9 +84,18 @@ class RemoteStore:
     def _covered(self, prefix: str) -> bool:
         return any(p == "" or prefix == p or prefix.startswith(p + "/") for p in self._listed)
 
+    @staticmethod
+    def _folder(prefix: str) -> str:
+        """The folder listed for `prefix`: a clip unit's is its kind's (`ingest.clip`, all units at once): a
+        stage checks its units one after another, and a corpus has thousands of them."""
+        prefix = prefix.strip("/")
+        kind = prefix.split("/", 1)[0]
+        return kind if kind in UNIT_KINDS else prefix
+
     def _list(self, prefixes: Iterable[str], again: bool = False) -> None:
         """Lists the folders not listed yet (`again`: all of them), concurrently."""
-        todo = sorted({p.strip("/") for p in prefixes if again or not self._covered(p.strip("/"))})
+        wanted = {p.strip("/") if again else self._folder(p) for p in prefixes}
+        todo = sorted(p for p in wanted if again or not self._covered(p))
         if not todo:
             return
         if len(todo) == 1:
