@@ -1,11 +1,17 @@
 """The store on S3 against the local one: a fully cached run, `g2v status`, push and a second push.
 
-    python bench/remote_store.py [--store DIR] [--repeat 3]
+    python bench/remote_store.py [--params FILE] [--store DIR] [--repeat 7]
 
-Starts moto's S3 server on 127.0.0.1 (as the tests do), builds a local store with the tests' tiny params (or
-takes --store, a store already built with them), pushes it to s3://g2v-bench/artifacts, and times fresh `g2v`
-processes: a fully cached run on the local store and on the S3 one (whose mirror has seen it once), `g2v status`
-on the S3 store, and a second push (which must move nothing). Median of --repeat runs.
+Starts moto's S3 server on 127.0.0.1 (as the tests do), builds a local store with --params (default: the tests'
+tiny params) unless --store names one already built with them, pushes it to s3://g2v-bench/artifacts, and
+times fresh `g2v` processes (interpreter start included): a second push (which must move nothing), a fully
+cached run on the local store and on the S3 one (whose mirror has seen it once), `g2v status` on both. The
+local and S3 runs alternate, so that a change in the machine's load falls on both; medians (and the fastest)
+of --repeat runs, with the load average before and after. moto runs on this machine: its CPU time is part
+of every S3 figure, which a real endpoint would not be.
+
+For the default params: `python bench/remote_store.py --params params.yaml --store artifacts` after
+`g2v run full-pipeline`.
 """
 from __future__ import annotations
 
@@ -33,15 +39,15 @@ def timed(cmd: list[str], env: dict) -> tuple[float, str]:
     return wall, r.stdout
 
 
-def median(cmd: list[str], env: dict, repeat: int) -> tuple[float, str]:
-    runs = [timed(cmd, env) for _ in range(repeat)]
-    return statistics.median(w for w, _ in runs), runs[-1][1]
+def load() -> str:
+    return " ".join(Path("/proc/loadavg").read_text().split()[:3]) if Path("/proc/loadavg").exists() else "?"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--store", default=None)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--params", default=str(TINY))
+    ap.add_argument("--store", default=None, help="a local store already built with --params")
+    ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="g2v-remote-bench-"))
     with socket.socket() as s:
@@ -63,28 +69,38 @@ def main() -> None:
         subprocess.run([sys.executable, "-c", "import s3fs; s3fs.S3FileSystem().mkdir('g2v-bench')"],
                        env=env, check=True)
         g2v = [sys.executable, "-m", "g2v.cli"]
+        params = ["--params", str(args.params)]
         local = Path(args.store) if args.store else work / "artifacts"
         remote = "s3://g2v-bench/artifacts"
+        print(f"params {args.params}; load average {load()}")
         if not args.store:
-            wall, _ = timed(g2v + ["run", "full-pipeline", "--params", str(TINY), "--store", str(local)], env)
-            print(f"local store built (tiny params): {wall:.1f} s")
+            wall, _ = timed(g2v + ["run", "full-pipeline", *params, "--store", str(local)], env)
+            print(f"local store built: {wall:.1f} s")
         wall, out = timed(g2v + ["push", remote, "--store", str(local)], env)
         print(f"first push: {wall:.2f} s; {out.strip().splitlines()[-1]}")
-        wall, out = median(g2v + ["push", remote, "--store", str(local)], env, args.repeat)
-        print(f"second push: {wall:.2f} s; {out.strip().splitlines()[-1]}")
-        # The S3 store's first cached run on this machine hashes what it has not seen (the mirror fills).
-        wall, _ = timed(g2v + ["run", "full-pipeline", "--params", str(TINY), "--store", remote], env)
-        print(f"first cached run on S3 with an empty mirror: {wall:.2f} s")
-        loc, _ = median(g2v + ["run", "full-pipeline", "--params", str(TINY), "--store", str(local)], env,
-                        args.repeat)
-        rem, out = median(g2v + ["run", "full-pipeline", "--params", str(TINY), "--store", remote], env,
-                          args.repeat)
+        pushes = [timed(g2v + ["push", remote, "--store", str(local)], env) for _ in range(3)]
+        last = pushes[-1][1].strip().splitlines()[-1]
+        assert last.startswith("0 artifacts moved"), last
+        print(f"second push: median {statistics.median(w for w, _ in pushes):.2f} s; {last}")
+        # The S3 store's first cached run on this machine fetches the manifests (the mirror fills).
+        wall, out = timed(g2v + ["run", "full-pipeline", *params, "--store", remote], env)
         assert "Prefect not started" in out, out
-        print(f"fully cached run: local {loc:.2f} s, S3 {rem:.2f} s ({rem / loc:.2f}x; goal <= 2x)")
-        st, _ = median(g2v + ["status", "--params", str(TINY), "--store", remote], env, args.repeat)
-        print(f"g2v status on S3: {st:.2f} s (goal <= 2 s)")
-        imp, _ = median([sys.executable, "-c", "import s3fs"], env, args.repeat)
-        print(f"of which `import s3fs` alone: {imp:.2f} s")
+        print(f"first cached run on S3 with an empty mirror: {wall:.2f} s")
+        runs: dict[str, list[float]] = {"run local": [], "run S3": [], "status local": [], "status S3": []}
+        for _ in range(args.repeat):
+            for name, cmd in (("run local", ["run", "full-pipeline", *params, "--store", str(local)]),
+                              ("run S3", ["run", "full-pipeline", *params, "--store", remote]),
+                              ("status local", ["status", *params, "--store", str(local)]),
+                              ("status S3", ["status", *params, "--store", remote])):
+                wall, out = timed(g2v + cmd, env)
+                if name.startswith("run"):
+                    assert "Prefect not started" in out, out
+                runs[name].append(wall)
+        med = {k: statistics.median(v) for k, v in runs.items()}
+        for k, v in runs.items():
+            print(f"{k:<13} median {med[k]:.3f} s, fastest {min(v):.3f} s")
+        print(f"fully cached run: S3 / local = {med['run S3'] / med['run local']:.2f}x (goal <= 2x); "
+              f"g2v status on S3 {med['status S3']:.2f} s (goal <= 2 s); load average {load()}")
     finally:
         server.terminate()
         server.wait(10)
