@@ -11,16 +11,15 @@ import sys
 import time
 from pathlib import Path
 
+from g2v.cli_args import plan_args
 from g2v.errors import InputError, ParamError
 
 
-def _plan_args(p: argparse.ArgumentParser, until: bool = True) -> None:
-    p.add_argument("--params", metavar="FILE", help="params file (default: ./params.yaml, else the defaults)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override one param (repeatable)")
-    p.add_argument("--store", default=None, help="artifact store (default: ./artifacts or $G2V_STORE)")
-    if until:
-        p.add_argument("--until", metavar="STAGE", help="stop after STAGE (and what it needs)")
+def _run_points_on_prefect(name: str, points: list, workers: int, run_point) -> None:
+    """`g2v experiment --workers N`: the points through the Prefect flow of flows/experiment.py. Passed in from
+    here so that g2v/experiments/ (Prefect-free) never imports flows/."""
+    from flows.experiment import run_parallel
+    run_parallel(name, points, workers, run_point)
 
 
 def _open(args):
@@ -47,7 +46,7 @@ def cmd_run(args) -> int:
         return 0
     from g2v.engine.prefect_env import configure
     plan.store.ensure()  # Prefect's home goes inside: the store (and its marker) must exist first
-    configure(plan.store.root / ".prefect")  # for a remote store: its local mirror
+    configure(plan.store.prefect_home)  # for a remote store: in its local mirror
     from flows.full_pipeline import full_pipeline
     # Claimed from now, not only once the flow starts: Prefect's start-up takes seconds, in which a gc could
     # remove what this run is about to reuse.
@@ -69,6 +68,22 @@ def cmd_status(args) -> int:
         print(f"{r['stage']:<16} {state:<11} {r['key'][:8]}")
         for reason in r["reasons"]:
             print(f"    {reason}")
+    return 0
+
+
+def cmd_dag(args) -> int:
+    """The DAG and the catalog from g2v/pipeline.py alone: no params, no store, nothing imported but it."""
+    from g2v import pipeline
+    if args.markdown:
+        print(pipeline.writes_table())
+        return 0
+    for s in pipeline.STAGES:
+        reads = ", ".join(s.inputs) if s.inputs else "(the corpus)"
+        print(f"{s.name:<16} <- {reads}    params: {', '.join(s.params)}    {s.module}")
+        print(f"{'':<16}    {s.doc}")
+        for o in s.outputs:
+            columns = f"  [{', '.join(o.columns)}]" if o.columns else ""
+            print(f"{'':<16}    {o.name:<22} {o.path}{'  (optional)' if o.optional else ''}{columns}")
     return 0
 
 
@@ -236,7 +251,8 @@ def cmd_generate(args) -> int:
     plan = _open(args)
     words, starts, ends, duration = _utterance(args, plan)
 
-    from g2v.generation import Generator, resolve_models, utterance_to_bvh
+    from g2v.engine.lineage import resolve_models
+    from g2v.generation import Generator, utterance_to_bvh
     from g2v.systems import load_corpus_context
     import torch
     # One utterance is a chain of tiny GRU steps: a second thread only adds hand-offs (bench/generate.py
@@ -288,29 +304,33 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run the full-pipeline flow (cached stages are reused)")
     p.add_argument("flow", help="full-pipeline")
-    _plan_args(p)
+    plan_args(p)
     p.add_argument("--force", action="append", default=[], metavar="STAGE",
                    help="recompute STAGE even if its artifact exists (repeatable)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("status", help="which stages are up to date, and why not")
-    _plan_args(p)
+    plan_args(p)
     p.add_argument("--json", action="store_true", help="one JSON object")
     p.set_defaults(func=cmd_status)
 
+    p = sub.add_parser("dag", help="the stages, what each reads, and the files each writes (the catalog)")
+    p.add_argument("--markdown", action="store_true", help="the README's \"what each stage writes\" table")
+    p.set_defaults(func=cmd_dag)
+
     p = sub.add_parser("artifacts", help="what is stored, per stage")
-    _plan_args(p)
+    plan_args(p)
     p.set_defaults(func=cmd_artifacts)
 
     p = sub.add_parser("show", help="a stage's artifact: path, tables, schemas, first rows")
     p.add_argument("stage")
-    _plan_args(p)
+    plan_args(p)
     p.add_argument("--rows", type=int, default=5)
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("gc", help="remove artifacts the current params no longer reach")
     # No --until: gc keeps what the full DAG of the current params needs, or it would empty the store.
-    _plan_args(p, until=False)
+    plan_args(p, until=False)
     p.add_argument("--yes", action="store_true", help="really delete")
     p.set_defaults(func=cmd_gc)
 
@@ -334,7 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="transcript format (default: auto)")
     p.add_argument("--out", required=True, help="BVH file to write")
     p.add_argument("--key", help="a translator or generate artifact key (prefix); default: the last run's")
-    _plan_args(p)
+    plan_args(p)
     p.set_defaults(func=cmd_generate)
 
     from g2v.serve.server import DEFAULT_HOST, DEFAULT_MAX_SECONDS, DEFAULT_PORT
@@ -358,11 +378,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("report", help="the last evaluation's table and where its report is")
-    _plan_args(p)
+    plan_args(p)
     p.set_defaults(func=cmd_report)
 
     from g2v.experiments.cli import register
-    register(sub)
+    register(sub, parallel=_run_points_on_prefect)
     return parser
 
 

@@ -14,7 +14,9 @@ import numpy as np
 import pandas as pd
 import torch
 
+from g2v.models.checkpoint import load_model
 from g2v.models.latents import decode_frames, load_frame_codec
+from g2v.models.translation import translate_clip
 from g2v.models.translator import Translator, TranslatorConfig
 from g2v.models.vqvae import VQVAE, VQVAEConfig
 from g2v.motion.canonical import rotations_from_features
@@ -23,8 +25,6 @@ from g2v.motion.smooth import smooth_rotations
 from g2v.motion.standardise import Standardiser
 from g2v.tables import read_vectors
 from g2v.text.vocab import Vocab
-from g2v.train.common import load_model
-from g2v.train.translator import translate_clip
 
 
 @dataclass
@@ -149,46 +149,6 @@ def timed_words(text: str, speaking_rate: float) -> tuple[list[str], list[float]
 def transcript_duration(ends: list[float]) -> float:
     """How long the motion of timed words lasts: half a second past the last word's end."""
     return (max(ends) if len(ends) else 0.0) + 0.5
-
-
-MODEL_STAGES = ("ingest", "preprocess", "dae", "vqvae", "chunk", "translator")
-
-
-def resolve_models(store, key: str | None = None) -> dict[str, Path]:
-    """Artifact dirs of the models behind one translator: the last run's, or the one a key prefix names
-    (a translator or generate key). Follows the manifests' input keys upstream; every artifact found must
-    still match its content hashes."""
-    def find(stage: str, prefix: str) -> Path | None:
-        hits = [art for s, art in store.stored() if s == stage and art.name.startswith(prefix[:16])
-                and store.check_dir(art).ok]
-        return store.local_dir(stage, hits[0].name) if len(hits) == 1 else None
-
-    if key is None:
-        pointed = store.latest_pointer("translator")
-        if pointed is None or not store.check_dir(store.path("translator", pointed)).ok:
-            raise FileNotFoundError(f"no trained translator in {store.location}: train one with "
-                                    "`g2v run full-pipeline --until translator` (or the whole pipeline)")
-        translator = store.local_dir("translator", pointed)
-    else:
-        translator = find("translator", key)
-        if translator is None and (gen := find("generate", key)) is not None:
-            translator = find("translator", store.manifest("generate", gen.name)["inputs"]["translator"])
-        if translator is None:
-            raise FileNotFoundError(f"no single finished translator or generate artifact matches key '{key}' "
-                                    f"in {store.location} (see `g2v artifacts`)")
-    dirs = {"translator": translator}
-    todo = ["translator"]
-    while todo:
-        stage = todo.pop()
-        for name, k in store.manifest(stage, dirs[stage].name)["inputs"].items():
-            if name not in dirs:
-                verdict = store.check(name, k)
-                if not verdict.ok:
-                    raise FileNotFoundError(f"{name} artifact {k[:8]} behind translator "
-                                            f"{translator.name[:8]}: {verdict.reason}; rerun the pipeline")
-                dirs[name] = store.local_dir(name, k)
-                todo.append(name)
-    return {s: dirs[s] for s in MODEL_STAGES}
 
 
 def reference_clip(corpus) -> str:

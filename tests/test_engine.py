@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 
 from g2v import params as P
+from g2v import pipeline
 from g2v.engine import codehash
-from g2v.engine.plan import available_stages, build_plan, status
+from g2v.engine.plan import build_plan, status
 from g2v.engine.runner import run_stages
 from g2v.engine.session import open_plan
 from g2v.engine.store import Store
@@ -34,7 +35,7 @@ STAGE_PARAM = {
     "fgd_extractor": "fgd_extractor.seed=1",
     "evaluate": "evaluate.hist_bin_width=0.5",
 }
-STAGES = [s.name for s in available_stages()]
+STAGES = [s.name for s in pipeline.STAGES]
 
 
 def _stale(plan) -> list[str]:
@@ -70,7 +71,7 @@ def test_params_file_unknown_section(tmp_path):
 
 def test_every_stage_section_exists():
     defaults = P.load_defaults()
-    for s in available_stages():
+    for s in pipeline.STAGES:
         for d in s.params:
             P.get(defaults, d)
 
@@ -103,6 +104,34 @@ def test_editing_a_helper_changes_exactly_the_keys_of_stages_that_import_it(tmp_
     users = {n for n in before.stages if "g2v/train/common.py" in before.stages[n].code_files}
     assert changed == users | ({d for u in users for d in descendants(u)} & set(before.stages))
     assert "ingest" not in changed and "dae" in changed
+
+
+def test_a_mistyped_stage_module_fails_the_plan_naming_it(tmp_path, monkeypatch):
+    from dataclasses import replace
+    monkeypatch.setattr(pipeline, "STAGES", tuple(replace(s, module="g2v.stages.dea") if s.name == "dae" else s
+                                                  for s in pipeline.STAGES))
+    with pytest.raises(ValueError, match=r"stage dae: its module g2v\.stages\.dea .* does not exist"):
+        build_plan(P.load_params(TINY), Store(tmp_path / "store"))
+
+
+@pytest.mark.parametrize("edited", ["g2v/metrics/kinematic.py", "g2v/metrics/fgd.py", "g2v/report/plots.py"])
+def test_editing_an_evaluation_only_module_reruns_evaluate_alone(edited, tmp_path, monkeypatch):
+    """The jerk metric, FGD and the report are evaluation's: an edit to them must not retrain the translator
+    (which reports BLEU-4 from g2v/metrics/bleu.py, a module that imports no other metric)."""
+    copy = tmp_path / "project"
+    shutil.copytree(codehash.ROOT / "g2v", copy / "g2v", ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(codehash, "ROOT", copy)
+    codehash.module_file.cache_clear()
+    try:
+        params = P.load_params(TINY)
+        store = Store(tmp_path / "store")
+        before = build_plan(params, store)
+        (copy / edited).write_text((copy / edited).read_text() + "\n# an edit\n")
+        after = build_plan(params, store)
+    finally:
+        monkeypatch.undo()
+        codehash.module_file.cache_clear()
+    assert {n for n in before.stages if before.key(n) != after.key(n)} == {"evaluate"}
 
 
 # --- the store -----------------------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation
 from g2v.cli import main as g2v_main
 from g2v.engine.plan import build_plan
 from g2v.engine.store import Store
-from g2v.generation import resolve_models
+from g2v.engine.lineage import resolve_models
 from g2v.motion.bvh import parse_bvh_text
 from g2v.params import load_params
 from g2v.serve.app import create_app
@@ -31,7 +31,7 @@ from g2v.serve.motion import MotionService
 from g2v.serve.schemas import Motion
 from g2v.serve.server import ServeOptions, load_service, names_a_run
 from g2v.serve.tokens import TokenJob, n_windows
-from g2v.train.translator import translate_clip
+from g2v.models.translation import translate_clip
 
 TINY = Path(__file__).resolve().parent / "tiny_params.yaml"
 ROOT = Path(__file__).resolve().parents[1]

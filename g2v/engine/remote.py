@@ -152,6 +152,11 @@ class RemoteStore:
     def damaged_dir(self) -> str:
         return f"{self.location}/.damaged"
 
+    @property
+    def prefect_home(self) -> Path:
+        """PREFECT_HOME for runs on this store: Prefect's state is this machine's, in the mirror."""
+        return self.root / ".prefect"
+
     # --- whose folder --------------------------------------------------------------------------------------
     def is_marked(self) -> bool:
         if self._marked is None:
@@ -407,6 +412,37 @@ class RemoteStore:
                 if (parts[0], parts[1]) not in seen:
                     seen.add((parts[0], parts[1]))
                     yield parts[0], self.path(parts[0], parts[1])
+
+    def find(self, stage: str, prefix: str) -> Path | None:
+        """The one complete artifact of `stage` whose key starts with `prefix` (its mirror folder, not
+        downloaded); None for none or several."""
+        self._list([stage])
+        names = {rel.split("/")[1] for rel in self._objects if rel.startswith(f"{stage}/") and rel.count("/") >= 2}
+        hits = [n for n in sorted(names) if ARTIFACT_NAME.fullmatch(n) and n.startswith(prefix[:KEY_CHARS])
+                and self._check(stage, n, None, False).ok]
+        return self.path(stage, hits[0]) if len(hits) == 1 else None
+
+    def upstream(self, stage: str, key: str) -> dict[str, Path]:
+        """The artifact (stage, key) and every artifact behind it, by the input keys their manifests record:
+        stage -> its folder on this machine (downloaded into the mirror). Each must still match its content
+        hashes (FileNotFoundError naming the first that does not)."""
+        verdict = self.check(stage, key)
+        if not verdict.ok:
+            raise FileNotFoundError(f"{stage} artifact {key[:8]}: {verdict.reason}; rerun the pipeline")
+        keys = {stage: key}
+        todo = [stage]
+        while todo:
+            below = todo.pop()
+            for name, k in (self.manifest(below, keys[below]) or {}).get("inputs", {}).items():
+                if name in keys:
+                    continue
+                verdict = self.check(name, k)
+                if not verdict.ok:
+                    raise FileNotFoundError(f"{name} artifact {k[:8]} behind {stage} {key[:8]}: {verdict.reason}; "
+                                            "rerun the pipeline")
+                keys[name] = k
+                todo.append(name)
+        return {name: self.local_dir(name, k) for name, k in keys.items()}
 
     def artifact_bytes(self, art: Path) -> int:
         return sum(st.size for st in self._under(f"{art.parent.name}/{art.name}").values())

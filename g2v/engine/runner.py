@@ -7,6 +7,7 @@ that a later run would take for finished work.
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import sys
 import time
@@ -20,6 +21,7 @@ from g2v import pipeline
 from g2v.errors import StageError
 from g2v.engine.plan import Plan
 from g2v.engine.contents import describe_files
+from g2v.engine.outputs import output_problems
 from g2v.engine.store import now_iso, read_manifest
 from g2v.engine.threads import apply_threads, choose_threads
 from g2v.engine.units import run_units
@@ -58,11 +60,33 @@ class StageContext:
         self.units_total += len(specs)
         return paths
 
-    def input(self, name: str) -> Path:
+    def link_from_unit(self, unit: Path, name: str, dst: Path) -> None:
+        """A clip unit's file `name` at this stage's path `dst`: a hard link where the file system has them (no
+        second copy, and its hash is the unit manifest's, checked when the unit was found), else a copy."""
         try:
-            return self.inputs[name]
+            os.link(unit / name, dst)
+        except OSError:
+            shutil.copyfile(unit / name, dst)
+            return
+        st = dst.stat()
+        entry = next((f for f in (read_manifest(unit) or {}).get("files", []) if f["path"] == name), None)
+        if entry is not None:
+            self.linked[dst.relative_to(self.out).as_posix()] = {**entry, "ino": st.st_ino, "dev": st.st_dev}
+
+    def input(self, name: str, output: str | None = None, **fields: str) -> Path:
+        """An input stage's artifact folder, or with `output` one of its files by its catalog name
+        (g2v/pipeline.py WRITES): ctx.input("preprocess", "frames"), ctx.input("ingest", "motion", clip=c)."""
+        try:
+            folder = self.inputs[name]
         except KeyError:
             raise KeyError(f"stage {self.stage} did not declare input '{name}'") from None
+        return folder if output is None else folder / pipeline.stage(name).output(output).file(**fields)
+
+    def output(self, name: str, **fields: str) -> Path:
+        """Where this stage writes its declared output `name` (its folder is made)."""
+        path = self.out / pipeline.stage(self.stage).output(name).file(**fields)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return path
 
     def input_manifest(self, name: str) -> dict:
         """An input artifact's manifest (its metrics and the sizes it chose), read through the store."""
@@ -150,6 +174,10 @@ def execute(plan: Plan, name: str, force: bool = False,
                 apply_threads(ctx.threads)
             t_run = time.perf_counter()
             metrics = module.run(ctx) or {}
+            problems = output_problems(pipeline.stage(name), tmp)
+            if problems:
+                raise StageError(f"stage {name}: its files differ from its outputs in g2v/pipeline.py (WRITES): "
+                                 + "; ".join(problems))
         except BaseException as e:
             shutil.rmtree(tmp, ignore_errors=True)
             if isinstance(e, Exception) and not isinstance(e, StageError):
@@ -182,6 +210,14 @@ def execute(plan: Plan, name: str, force: bool = False,
     return StageResult(name, sp.key, "ran", time.perf_counter() - t0, final, ctx.tables, ctx.markdown)
 
 
+def run_stage(plan: Plan, name: str, force: bool = False, slots: int = 1) -> StageResult:
+    """execute, then point artifacts/latest/<stage> at the artifact: what every way of running a stage does
+    (run_stages, the Prefect tasks, the Dask tasks)."""
+    result = execute(plan, name, force=force, slots=slots)
+    plan.store.set_latest(name, result.key)
+    return result
+
+
 def run_stages(plan: Plan, force: Iterable[str] = (), report: Callable[[StageResult], None] | None = None
                ) -> list[StageResult]:
     """All stages in DAG order without Prefect (tests, experiments, and the nothing-to-do path of the CLI),
@@ -209,8 +245,7 @@ def run_stages(plan: Plan, force: Iterable[str] = (), report: Callable[[StageRes
     results = []
     with plan.store.claim(plan.artifacts):
         for name in plan.order:
-            r = execute(plan, name, force=name in force)
-            plan.store.set_latest(name, r.key)
+            r = run_stage(plan, name, force=name in force)
             results.append(r)
             if report:
                 report(r)

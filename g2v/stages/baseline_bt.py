@@ -11,7 +11,7 @@ Writes: model.pt        {"config", "state_dict"} of g2v.models.bt.BT
 
 Training windows are `window` standardised frames every `stride` frames of each training clip (mirrored copies
 too, speaking their source clip's words), with the words overlapping each window; the first `seed_frames` are
-the seed. The val split's windows drive early stopping. Each test clip is then generated whole (g2v.train.bt
+the seed. The val split's windows drive early stopping. Each test clip is then generated whole (g2v.models.bt
 generate_bt: consecutive windows, each seeded by the last frames so far, the first by the mean training pose),
 un-standardised, projected onto SO(3) and smoothed with Savitzky-Golay as the released baseline does.
 """
@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from g2v.errors import ParamError
-from g2v.models.bt import BT, BTConfig
+from g2v.models.bt import BT, BTConfig, generate_bt
 from g2v.motion.canonical import rotations_from_features
 from g2v.motion.rotations import project_to_so3
 from g2v.motion.smooth import smooth_rotations
@@ -33,8 +33,8 @@ from g2v.tables import clip_rows, read_vectors
 from g2v.text.timing import ClipWords, source_clip
 from g2v.text.vectors import load_vectors
 from g2v.text.vocab import Vocab
-from g2v.train.bt import BTSample, bt_samples, generate_bt, train_bt
-from g2v.train.common import save_model
+from g2v.train.bt import BTSample, bt_samples, train_bt
+from g2v.train.fit import save_trained
 
 
 def clip_words(words: pd.DataFrame) -> dict[str, ClipWords]:
@@ -85,8 +85,8 @@ def run(ctx) -> dict:
     pre = ctx.input("preprocess")
     corpus = load_corpus_context(ctx.input("ingest"), pre)
     fps = corpus.fps
-    meta, x = read_vectors(pre / "frames.parquet", "features")
-    words = clip_words(pd.read_parquet(ctx.input("ingest") / "words.parquet"))
+    meta, x = read_vectors(ctx.input("preprocess", "frames"), "features")
+    words = clip_words(pd.read_parquet(ctx.input("ingest", "words")))
 
     # Windows and vocabulary do not depend on the word vectors, so cut them with a provisional config.
     shape = bt_config(p, vocab_size=2, embed_dim=1, pose_dim=x.shape[1])
@@ -101,10 +101,8 @@ def run(ctx) -> dict:
     model, curve, metrics = train_bt(
         train, val, vocab, vectors, config, epochs=p["epochs"], batch_size=p["batch_size"], lr=p["lr"],
         patience=p["patience"], seed=p["seed"], device=ctx.device, progress=ctx.show_progress)
-    save_model(ctx.out / "model.pt", model, config)
-    (ctx.out / "vocab.json").write_text(json.dumps(vocab.to_dict()))
-    curve.to_parquet(ctx.out / "curve.parquet", index=False)
-    ctx.table("curve", curve.round(6).to_dict("records"))
+    save_trained(ctx, model, config, curve)
+    ctx.output("vocab").write_text(json.dumps(vocab.to_dict()))
 
     seed_pose = x[(meta["split"] == "train").to_numpy()].mean(axis=0)  # standardised mean training pose
     motions = {clip: clip_motion(model, vocab, words.get(clip, ClipWords.empty()), corpus.frames(clip), seed_pose,

@@ -12,16 +12,16 @@ import json
 
 from g2v.models.dae import DAEConfig
 from g2v.tables import read_vectors
-from g2v.train.common import save_model
 from g2v.train.dae import train_dae
+from g2v.train.fit import save_trained
 
 
 def run(ctx) -> dict:
     p = ctx.params["dae"]
     if not p["enabled"]:
-        (ctx.out / "disabled.json").write_text(json.dumps({"enabled": False}))
+        ctx.output("disabled").write_text(json.dumps({"enabled": False}))
         return {"enabled": False}
-    meta, x = read_vectors(ctx.input("preprocess") / "frames.parquet", "centred")
+    meta, x = read_vectors(ctx.input("preprocess", "frames"), "centred")
     train, val = x[(meta["split"] == "train").to_numpy()], x[(meta["split"] == "val").to_numpy()]
     if len(val) == 0:
         raise ValueError("dae: the validation split is empty; set data.val to at least one clip")
@@ -30,7 +30,5 @@ def run(ctx) -> dict:
     model, curve, metrics = train_dae(train, val, config, epochs=p["epochs"], batch_size=p["batch_size"],
                                       lr=p["lr"], patience=p["patience"], seed=p["seed"], device=ctx.device,
                                       progress=ctx.show_progress)
-    save_model(ctx.out / "model.pt", model, config)
-    curve.to_parquet(ctx.out / "curve.parquet", index=False)
-    ctx.table("curve", curve.round(6).to_dict("records"))
+    save_trained(ctx, model, config, curve)
     return {"enabled": True, **{k: float(v) for k, v in metrics.items()}}

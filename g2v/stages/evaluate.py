@@ -24,34 +24,28 @@ from __future__ import annotations
 
 import json
 import math
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.linalg import LinAlgWarning
 
-from g2v.demo.relation import planted_rate
-from g2v.metrics.fgd import fgd
-from g2v.metrics.kinematic import (acceleration_histogram, average_acceleration, average_jerk, hellinger,
-                                   histogram_edges, over_sequences, velocity_histogram)
-from g2v.metrics.tokens import diversity, mean_bleu4, perplexity, token_histogram
+from g2v.metrics.kinematic import histogram_edges
+from g2v.metrics.systems import KINDS, SystemData, kinematic_histograms, system_metrics
 from g2v.motion.canonical import canonical_positions, features_from_rotations
 from g2v.motion.posture import centre_clip
+from g2v.models.checkpoint import load_model
 from g2v.models.dae import DAE
+from g2v.models.fgd import FGDExtractor, FGDExtractorConfig, extract_features
 from g2v.models.latents import encode_frames, load_frame_codec
-from g2v.models.vqvae import VQVAE, VQVAEConfig
+from g2v.models.vqvae import VQVAE, VQVAEConfig, tokenize
 from g2v.report.markdown import ReportInfo, report_markdown
 from g2v.report.plots import plot_codebook_usage, plot_histograms, plot_training_curves
 from g2v.report.style import GROUND_TRUTH
 from g2v.report.tables import table1_records
 from g2v.report.video import StickFigureVideo, Word, stick_bones, write_video
 from g2v.systems import CorpusContext, ground_truth, load_corpus_context, read_system
-from g2v.train.common import load_model
-from g2v.train.fgd import extract_features, load_fgd_extractor
-from g2v.train.vqvae import tokenize
 
 # System id -> the stage whose artifact holds its motion; the ground truth comes from preprocess.
 SYSTEM_STAGES = {"proposed": "generate", "baseline_bt": "baseline_bt", "baseline_mean": "baseline_mean",
@@ -59,14 +53,6 @@ SYSTEM_STAGES = {"proposed": "generate", "baseline_bt": "baseline_bt", "baseline
 CURVE_STAGES = ("dae", "vqvae", "translator", "fgd_extractor", "baseline_bt")
 CHOSEN_STAGES = ("vqvae", "chunk", "translator")  # stages whose `auto` params the report lists
 VIDEO_SYSTEMS = (GROUND_TRUTH, "proposed", "baseline_bt")
-KINDS = ("velocity", "acceleration")
-
-
-@dataclass
-class SystemData:
-    rotations: dict[str, np.ndarray]   # clip -> (F, 15, 3, 3)
-    positions: dict[str, np.ndarray]   # clip -> (F, J, 3) in the file's units
-    tokens: dict[str, np.ndarray]      # clip -> (F // n,) int64
 
 
 @dataclass
@@ -88,13 +74,13 @@ def load_systems(ctx, corpus: CorpusContext, clips: list[str]) -> dict[str, dict
         motions = read_system(ctx.input(stage))
         missing = [c for c in clips if c not in motions]
         if missing:
-            raise ValueError(f"evaluate: system {system} ({ctx.input(stage) / 'poses.parquet'}) has no motion "
+            raise ValueError(f"evaluate: system {system} ({ctx.input(stage, 'poses')}) has no motion "
                              f"for test clips {missing}")
         for c in clips:
             bad = ~np.isfinite(motions[c]).all(axis=(1, 2, 3))
             if bad.any():
                 raise ValueError(f"evaluate: system {system}, clip {c}: rotations are not finite from frame "
-                                 f"{int(np.argmax(bad))} ({ctx.input(stage) / 'poses.parquet'})")
+                                 f"{int(np.argmax(bad))} ({ctx.input(stage, 'poses')})")
         systems[system] = {c: motions[c] for c in clips}
     return systems
 
@@ -123,60 +109,6 @@ def tokens_of(corpus: CorpusContext, models: TokenModels, motions: Mapping[str, 
 
 def system_data(corpus: CorpusContext, models: TokenModels, motions: Mapping[str, np.ndarray]) -> SystemData:
     return SystemData(dict(motions), positions_of(corpus, motions), tokens_of(corpus, models, motions))
-
-
-def kinematic_histograms(positions: Mapping[str, np.ndarray], fps: float, bin_width: float,
-                         max_values: Mapping[str, float]) -> tuple[dict[str, np.ndarray], dict[str, float]]:
-    """Counts summed over clips per kind, and the share of joint-frames beyond each histogram's last edge."""
-    counts, beyond = {}, {}
-    for kind, order, hist in (("velocity", 1, velocity_histogram), ("acceleration", 2, acceleration_histogram)):
-        c = sum(hist(P, fps, bin_width, max_values[kind]) for P in positions.values())
-        total = sum(max(0, P.shape[0] - order) * P.shape[1] for P in positions.values())
-        counts[kind] = np.asarray(c, dtype=np.int64)
-        beyond[kind] = 1.0 - float(counts[kind].sum()) / total if total else math.nan
-    return counts, beyond
-
-
-def _hellinger_or_nan(p: np.ndarray, q: np.ndarray) -> float:
-    # An empty histogram (every value beyond the last edge) has no distribution to compare.
-    return hellinger(p, q) if p.sum() > 0 and q.sum() > 0 else math.nan
-
-
-def system_metrics(data: SystemData, truth: SystemData, *, fps: float, bin_width: float,
-                   max_values: Mapping[str, float], truth_counts: Mapping[str, np.ndarray],
-                   fgd_features: np.ndarray, truth_features: np.ndarray, codebook_size: int,
-                   relation: Mapping | None, clips: list[str]
-                   ) -> tuple[dict[str, tuple[float, float]], dict[str, np.ndarray], dict | None]:
-    """metric -> (value, std), the system's histograms, and its planted-gesture detail (None without one).
-
-    truth_counts and truth_features: the ground truth's histograms and FGD features, computed once.
-    """
-    nan = math.nan
-    out: dict[str, tuple[float, float]] = {}
-    out["jerk"] = over_sequences([average_jerk(data.positions[c], fps) for c in clips])
-    out["acceleration"] = over_sequences([average_acceleration(data.positions[c], fps) for c in clips])
-    counts, beyond = kinematic_histograms(data.positions, fps, bin_width, max_values)
-    for kind in KINDS:
-        out[f"hellinger_{kind}"] = (_hellinger_or_nan(counts[kind], truth_counts[kind]), nan)
-        out[f"{kind}_beyond_bins"] = (beyond[kind], nan)
-    with warnings.catch_warnings():
-        # A system that holds still has a singular feature covariance; sqrtm warns, and frechet_distance checks
-        # the root itself (finite, real), so the warning says nothing the result does not.
-        warnings.simplefilter("ignore", LinAlgWarning)
-        out["fgd"] = (fgd(truth_features, fgd_features), nan)
-    all_tokens = np.concatenate([data.tokens[c] for c in clips])
-    truth_tokens = np.concatenate([truth.tokens[c] for c in clips])
-    p, q = token_histogram(all_tokens, codebook_size), token_histogram(truth_tokens, codebook_size)
-    out["ppl_mt"] = (perplexity(p), nan)
-    out["diversity"] = (diversity(p, q), nan)
-    out["codes_used"] = (float(np.count_nonzero(p)), nan)
-    bleu = [mean_bleu4([truth.tokens[c]], [data.tokens[c]]) for c in clips]
-    out["bleu4"] = over_sequences(bleu)
-    planted = None
-    if relation is not None:
-        planted = planted_rate(data.rotations, relation, fps, clips)
-        out["planted_rate"] = (nan if planted["rate"] is None else float(planted["rate"]), nan)
-    return out, counts, planted
 
 
 def metrics_frame(per_system: Mapping[str, Mapping[str, tuple[float, float]]]) -> pd.DataFrame:
@@ -219,7 +151,7 @@ def _json_number(v: float) -> float | None:
 def training_curves(ctx) -> dict[str, pd.DataFrame]:
     curves = {}
     for stage in CURVE_STAGES:
-        path = ctx.input(stage) / "curve.parquet"
+        path = ctx.input(stage, "curve")
         if path.is_file():
             curves[stage] = pd.read_parquet(path)
     return curves
@@ -237,7 +169,8 @@ def make_video(ctx, corpus: CorpusContext, data: Mapping[str, SystemData], clip:
     panels = {s: data[s].positions[clip] for s in VIDEO_SYSTEMS if s in data}
     video = StickFigureVideo(panels, bones, corpus.fps, positions_joints=corpus.positions_joints,
                              words=clip_words(words, clip), title=f"{clip}, front view", seconds=seconds)
-    return write_video(video, ctx.out / "video", log=ctx.log)
+    # The stem: write_video adds .mp4, or .gif where MP4 writing fails (both declared, optional).
+    return write_video(video, ctx.output("video").with_suffix(""), log=ctx.log)
 
 
 def _video_clip(p: dict, clips: list[str]) -> str:
@@ -258,16 +191,16 @@ def run(ctx) -> dict:
     if not clips:
         raise ValueError("evaluate: the corpus has no test clips (data.test)")
     fps = corpus.fps
-    relation_path = ingest / "relation.json"
+    relation_path = ctx.input("ingest", "relation")
     relation = json.loads(relation_path.read_text()) if relation_path.is_file() else None
 
     models = TokenModels(load_frame_codec(ctx.input("dae")),
-                         load_model(ctx.input("vqvae") / "model.pt", VQVAE, VQVAEConfig), n,
-                         json.loads((ctx.input("preprocess") / "posture.json").read_text()))
+                         load_model(ctx.input("vqvae", "model"), VQVAE, VQVAEConfig), n,
+                         json.loads((ctx.input("preprocess", "posture")).read_text()))
     if models.vqvae.config.chunk_len != n:
         raise ValueError(f"evaluate: the VQ-VAE was trained on {models.vqvae.config.chunk_len}-frame chunks, "
                          f"vqvae.chunk_len is {n}")
-    extractor = load_fgd_extractor(ctx.input("fgd_extractor") / "model.pt")
+    extractor = load_model(ctx.input("fgd_extractor", "model"), FGDExtractor, FGDExtractorConfig)
     bin_width = float(p["hist_bin_width"])
     max_values = {"velocity": float(p["hist_max_velocity"]), "acceleration": float(p["hist_max_acceleration"])}
     edges = {k: histogram_edges(bin_width, max_values[k]) for k in KINDS}
@@ -287,33 +220,33 @@ def run(ctx) -> dict:
         ctx.log(f"{s}: FGD {per_system[s]['fgd'][0]:.3f}, PPL {per_system[s]['ppl_mt'][0]:.1f}")
 
     metrics = metrics_frame(per_system)
-    metrics.to_parquet(ctx.out / "metrics.parquet", index=False)
-    histograms_frame(hists, edges).to_parquet(ctx.out / "histograms.parquet", index=False)
-    tokens_frame(data).to_parquet(ctx.out / "tokens.parquet", index=False)
+    metrics.to_parquet(ctx.output("metrics"), index=False)
+    histograms_frame(hists, edges).to_parquet(ctx.output("histograms"), index=False)
+    tokens_frame(data).to_parquet(ctx.output("tokens"), index=False)
 
     figures = {
         "velocity": plot_histograms({s: h["velocity"] for s, h in hists.items()}, edges["velocity"],
-                                    ctx.out / "velocity_histogram.png", title="Joint speed on the test clips",
+                                    ctx.output("velocity_histogram"), title="Joint speed on the test clips",
                                     xlabel="speed (cm/s)"),
         "acceleration": plot_histograms({s: h["acceleration"] for s, h in hists.items()}, edges["acceleration"],
-                                        ctx.out / "acceleration_histogram.png",
+                                        ctx.output("acceleration_histogram"),
                                         title="Joint acceleration on the test clips",
                                         xlabel="acceleration (cm/s²)"),
         "codebook": plot_codebook_usage({s: np.concatenate([data[s].tokens[c] for c in clips])
                                          for s in (GROUND_TRUTH, "proposed")},
-                                        models.codebook_size, ctx.out / "codebook_usage.png"),
+                                        models.codebook_size, ctx.output("codebook_usage")),
     }
     curves = training_curves(ctx)
     if curves:
-        figures["curves"] = plot_training_curves(curves, ctx.out / "training_curves.png")
+        figures["curves"] = plot_training_curves(curves, ctx.output("training_curves"))
     video = None
     if p["video"]:
         clip = _video_clip(p, clips)
         video = make_video(ctx, corpus, data, clip, float(p["video_seconds"]),
-                           pd.read_parquet(ingest / "words.parquet"))
+                           pd.read_parquet(ctx.input("ingest", "words")))
         ctx.log(f"video of {clip}: {video.name}")
 
-    agreement = token_agreement(pd.read_parquet(ctx.input("chunk") / "chunks.parquet"), truth.tokens)
+    agreement = token_agreement(pd.read_parquet(ctx.input("chunk", "chunks")), truth.tokens)
     ctx.log(f"ground-truth tokens agree with the chunk stage's on {100 * agreement:.1f} % of test chunks")
     info = ReportInfo(clips=clips, seconds=float(sum(len(truth.rotations[c]) for c in clips) / fps), fps=fps,
                       chunk_len=n, codebook_size=models.codebook_size, bin_width=bin_width,
@@ -325,8 +258,8 @@ def run(ctx) -> dict:
                                video=None if video is None else video.name,
                                planted=planted if relation is not None else None,
                                chosen={s: c for s, c in chosen.items() if c})
-    (ctx.out / "report.md").write_text(markdown, encoding="utf-8")
-    (ctx.out / "metrics.json").write_text(json.dumps({
+    ctx.output("report").write_text(markdown, encoding="utf-8")
+    ctx.output("metrics_json").write_text(json.dumps({
         "metrics": {s: {m: {"value": _json_number(v), "std": _json_number(sd)} for m, (v, sd) in ms.items()}
                     for s, ms in per_system.items()},
         "planted": planted if relation is not None else {},

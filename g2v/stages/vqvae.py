@@ -14,7 +14,7 @@ import numpy as np
 from g2v import sizing
 from g2v.models.vqvae import VQVAEConfig
 from g2v.tables import clip_rows, read_vectors
-from g2v.train.common import save_model
+from g2v.train.fit import save_trained
 from g2v.train.vqvae import make_chunks, train_vqvae
 
 
@@ -24,17 +24,11 @@ def clip_chunks(meta, z: np.ndarray, split: str, n: int, stride: int) -> np.ndar
     return np.concatenate(out) if out else np.zeros((0, n, z.shape[1]), np.float32)
 
 
-def training_chunk_count(meta, n: int) -> int:
-    """N of g2v/sizing.py: non-overlapping n-frame chunks of the training clips (mirrored copies not counted)."""
-    own = meta[(meta["split"] == "train") & ~meta["mirrored"].astype(bool)]
-    return int(sum(len(rows) // n for _, rows in own.groupby("clip").indices.items()))
-
-
 def run(ctx) -> dict:
     p = ctx.params["vqvae"]
-    meta, z = read_vectors(ctx.input("encode") / "latents.parquet", "latent")
+    meta, z = read_vectors(ctx.input("encode", "latents"), "latent")
     n = p["chunk_len"]
-    N = training_chunk_count(meta, n)
+    N = sizing.training_chunk_count(meta, n)
     stride = sizing.resolve(ctx, "vqvae", "stride", p["stride"], sizing.chunk_stride(N, n, "vqvae"))
     train = clip_chunks(meta, z, "train", n, stride)
     val = clip_chunks(meta, z, "val", n, stride)
@@ -50,8 +44,6 @@ def run(ctx) -> dict:
     model, curve, metrics = train_vqvae(train, val, config, epochs=epochs, batch_size=batch,
                                         lr=p["lr"], patience=p["patience"], seed=p["seed"], device=ctx.device,
                                         progress=ctx.show_progress)
-    save_model(ctx.out / "model.pt", model, config)
-    curve.to_parquet(ctx.out / "curve.parquet", index=False)
-    ctx.table("curve", curve.round(6).to_dict("records"))
+    save_trained(ctx, model, config, curve)
     return {"train_chunks": int(len(train)), "val_chunks": int(len(val)), "training_chunks_n": N,
             **{k: float(v) for k, v in metrics.items()}}

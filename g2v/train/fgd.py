@@ -1,4 +1,4 @@
-"""Training and use of the FGD feature extractor (g2v/models/fgd.py).
+"""Training of the FGD feature extractor (g2v/models/fgd.py, which also cuts windows and extracts features).
 
 Windows: joint positions P (F, J, 3) in cm are cut into windows (N, T, J*3) of T frames every
 `stride` frames. The extractor is trained on real training-set windows only, with the loss of
@@ -10,34 +10,17 @@ epoch with the lowest validation loss.
 from __future__ import annotations
 
 import time
-from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import torch
 import torch.nn.functional as F
 
+from g2v.models.batches import iterate_minibatches
 from g2v.models.fgd import FGDExtractor, FGDExtractorConfig
-from g2v.train.common import (EarlyStopping, iterate_minibatches, load_model, resolve_device,
-                              save_model, seed_everything)
-from g2v.train.common import progress as progress_bar
-
-
-def make_windows(P: np.ndarray, window: int = 30, stride: int = 10) -> np.ndarray:
-    """Cut positions (F, J, 3) into float32 windows (N, window, J*3), N = 1 + (F - window) // stride
-    (0 when F < window)."""
-    P = np.asarray(P)
-    if P.ndim != 3 or P.shape[2] != 3:
-        raise ValueError(f"expected joint positions of shape (F, J, 3), got {P.shape}")
-    if window < 1 or stride < 1:
-        raise ValueError(f"window and stride must be positive, got {window}, {stride}")
-    F_, J = P.shape[0], P.shape[1]
-    flat = P.reshape(F_, J * 3).astype(np.float32)
-    if F_ < window:
-        return np.zeros((0, window, J * 3), dtype=np.float32)
-    starts = range(0, F_ - window + 1, stride)
-    return np.stack([flat[s:s + window] for s in starts])
+from g2v.train.common import resolve_device
+from g2v.train.fit import fit
 
 
 def window_statistics(windows: np.ndarray,
@@ -88,7 +71,7 @@ def train_fgd_extractor(windows_train: np.ndarray, windows_val: np.ndarray, *, e
                         ) -> tuple[FGDExtractor, pd.DataFrame, dict[str, Any]]:
     """Train the extractor on real windows (N, T, J*3) float32.
 
-    Returns (model with the best-validation weights, on `device`, in eval mode;
+    Returns (model with the best-validation weights, on the CPU, in eval mode;
     curve DataFrame [epoch, train_loss, val_loss] for epochs 1..epochs, where train_loss is the
     mean over that epoch's batches in train mode; metrics dict).
     """
@@ -104,50 +87,46 @@ def train_fgd_extractor(windows_train: np.ndarray, windows_val: np.ndarray, *, e
     if batch_size < 2:
         raise ValueError(f"batch_size must be >= 2 for batch norm, got {batch_size}")
 
-    seed_everything(seed)
     dev = resolve_device(device)
     config = FGDExtractorConfig(n_joints=Wt.shape[2] // 3, window=Wt.shape[1],
                                 feature_dim=feature_dim)
-    model = FGDExtractor(config)
-    mean, std = window_statistics(Wt, std_floor)
-    model.set_normalisation(torch.from_numpy(mean), torch.from_numpy(std))
-    model.to(dev)
-    optimiser = torch.optim.Adam(model.parameters(), lr=lr)
-    shuffle_gen = torch.Generator().manual_seed(seed)
     xt = torch.from_numpy(np.ascontiguousarray(Wt, dtype=np.float32))
     xv = torch.from_numpy(np.ascontiguousarray(Wv, dtype=np.float32))
 
-    start = time.perf_counter()
-    initial_val = evaluate_loss(model, xv)
-    stopper = EarlyStopping(patience=None)
-    rows = []
-    for epoch in progress_bar(range(1, epochs + 1), "fgd extractor", progress, total=epochs):
-        model.train()
-        loss_sum, seen = 0.0, 0
-        for idx in iterate_minibatches(xt.shape[0], batch_size, shuffle=True,
-                                       generator=shuffle_gen):
-            if len(idx) < 2:
-                continue  # batch norm cannot train on a single window; it is reshuffled next epoch
-            x = xt[idx].to(dev)
-            recon, _ = model(x)
-            loss = reconstruction_loss(recon, model.normalise(x))
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            optimiser.step()
-            loss_sum += loss.item() * len(idx)
-            seen += len(idx)
+    def build() -> FGDExtractor:
+        model = FGDExtractor(config)
+        mean, std = window_statistics(Wt, std_floor)
+        model.set_normalisation(torch.from_numpy(mean), torch.from_numpy(std))
+        return model
+
+    initial = []
+
+    def measure_initial(model: FGDExtractor, _generator) -> None:
+        initial.append(evaluate_loss(model, xv))
+
+    def train_loss(model: FGDExtractor, idx: torch.Tensor, _generator) -> torch.Tensor:
+        x = xt[idx].to(dev)
+        recon, _ = model(x)
+        return reconstruction_loss(recon, model.normalise(x))
+
+    def end_epoch(model: FGDExtractor, epoch: int, train_loss: float) -> tuple[float, dict]:
         val = evaluate_loss(model, xv)
-        rows.append({"epoch": epoch, "train_loss": loss_sum / seen, "val_loss": val})
-        stopper.step(val, model, epoch)
-    stopper.restore(model)
-    model.eval()
+        # Epochs count from 1 in this curve (epoch 0 would be the untrained model: initial_val_loss).
+        return val, {"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val}
+
+    start = time.perf_counter()
+    # min_batch 2: batch norm cannot train on a single window; it is reshuffled next epoch.
+    fitted = fit(build, train_loss, end_epoch, n_train=xt.shape[0], epochs=epochs, batch_size=batch_size,
+                 seed=seed, lr=lr, patience=None, device=dev, desc="fgd extractor", show_progress=progress,
+                 min_batch=2, on_start=measure_initial)
+    model, rows = fitted.model, fitted.rows
 
     curve = pd.DataFrame(rows, columns=["epoch", "train_loss", "val_loss"])
     metrics = {
-        "initial_val_loss": initial_val,
+        "initial_val_loss": initial[0],
         "final_val_loss": rows[-1]["val_loss"],
-        "best_val_loss": stopper.best_loss,
-        "best_epoch": stopper.best_epoch,
+        "best_val_loss": fitted.best_loss,
+        "best_epoch": fitted.best_epoch + 1,
         "epochs": epochs,
         "n_train_windows": int(Wt.shape[0]),
         "n_val_windows": int(Wv.shape[0]),
@@ -155,43 +134,3 @@ def train_fgd_extractor(windows_train: np.ndarray, windows_val: np.ndarray, *, e
         "train_seconds": time.perf_counter() - start,
     }
     return model, curve, metrics
-
-
-@torch.no_grad()
-def extract_features(model: FGDExtractor, P_list: Sequence[np.ndarray], window: int | None = None,
-                     stride: int = 10, batch_size: int = 512) -> np.ndarray:
-    """FGD features (N, feature_dim) of all windows of all position sequences (F, J, 3).
-
-    window defaults to (and must equal) the model's window; sequences shorter than it add none.
-    """
-    cfg = model.config
-    window = cfg.window if window is None else window
-    if window != cfg.window:
-        raise ValueError(f"the extractor was trained on {cfg.window}-frame windows, not {window}")
-    parts = []
-    for i, P in enumerate(P_list):
-        w = make_windows(P, window, stride)
-        if w.shape[2] != cfg.n_channels:
-            raise ValueError(f"sequence {i} has {w.shape[2] // 3} joints, the extractor expects "
-                             f"{cfg.n_joints}")
-        parts.append(w)
-    W = np.concatenate(parts) if parts else np.zeros((0, window, cfg.n_channels), np.float32)
-    if W.shape[0] == 0:
-        raise ValueError(f"no sequence is at least {window} frames long: no windows to encode")
-    model.eval()
-    device = next(model.parameters()).device
-    x = torch.from_numpy(W)
-    feats = [model.encode(x[idx].to(device)).cpu()
-             for idx in iterate_minibatches(x.shape[0], batch_size, shuffle=False)]
-    return torch.cat(feats).numpy()
-
-
-def save_fgd_extractor(path: str | Path, model: FGDExtractor) -> None:
-    """State dict (normalisation buffers included) + config dict; no pickled classes."""
-    save_model(path, model, model.config)
-
-
-def load_fgd_extractor(path: str | Path, map_location: str | torch.device = "cpu") -> FGDExtractor:
-    model = load_model(path, FGDExtractor, FGDExtractorConfig, map_location=map_location)
-    model.eval()
-    return model
