@@ -77,10 +77,11 @@ def test_g2v_dag_prints_every_stage_and_output(capsys):
 
 
 # Files that are not a stage's outputs: the clip units' own files (g2v/perclip.py), the engine's (manifests,
-# its caches), the experiments' results, the word vectors shipped in a package.
-NOT_STAGE_FILES = {"manifest.json", "filehash.json", "imports.json", "info.json", "motion.parquet",
-                   "features.npy", "positions.npy", "experiment.json", "results.md", "results.parquet",
-                   "glove_6B_50d_emb.npy", "glove_6B_index.parquet", "README.md"}
+# its caches, a remote store's cache of its latest/ pointers), the experiments' results, the word vectors
+# shipped in a package.
+NOT_STAGE_FILES = {"manifest.json", "filehash.json", "imports.json", "pointers.json", "info.json",
+                   "motion.parquet", "features.npy", "positions.npy", "experiment.json", "results.md",
+                   "results.parquet", "glove_6B_50d_emb.npy", "glove_6B_index.parquet", "README.md"}
 
 
 def test_every_file_name_in_the_code_is_in_the_catalog():
