@@ -157,3 +157,5 @@ runtime:                     # not part of any key: how to run, not what to comp
   dask_address: ""           # executor dask: "" = a LocalCluster started for the run, else tcp://host:port
   progress: true             # progress bars on a terminal
   max_generate_seconds: 600.0  # `g2v generate`: the longest utterance (text or transcript) it accepts, seconds
+  storage_options: {}        # a remote --store: passed to fsspec (s3fs: endpoint_url, profile, anon, client_kwargs, ...)
+  lease_seconds: 60.0        # a remote --store: a lock or claim whose holder stops renewing it expires after this

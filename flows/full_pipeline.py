@@ -11,7 +11,6 @@ that waits for its inputs' tasks only, so stages that do not depend on each othe
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
 from prefect import flow
 from prefect.futures import wait
@@ -35,7 +34,7 @@ def full_pipeline(params_file: str | None = None, overrides: list[str] | None = 
     with plan.store.claim(plan.artifacts):  # what this run reads and writes is not `g2v gc`'s to remove
         if plan.params["runtime"].get("executor", "local") == "dask":
             runner = dask_runner(plan.params["runtime"], len(plan.order))
-            return on_dask.with_options(task_runner=runner)(plan.params, str(plan.store.root), plan.order,
+            return on_dask.with_options(task_runner=runner)(plan.params, plan.store.location, plan.order,
                                                             {n: plan.key(n) for n in plan.order}, force)
         results = {}
         for name in plan.order:
@@ -60,10 +59,10 @@ def dask_runner(runtime: dict, n_stages: int):
 @flow(name="full-pipeline-dask", log_prints=False, validate_parameters=False)
 def on_dask(params: dict, store: str, order: list[str], keys: dict[str, str], force: list[str]) -> dict:
     from g2v import pipeline
+    from g2v.engine.location import open_store
     from g2v.engine.plan import build_plan
-    from g2v.engine.store import Store
 
-    plan = build_plan(params, Store(store), until=order[-1] if order else None)
+    plan = build_plan(params, open_store(store, params.get("runtime")), until=order[-1] if order else None)
     futures: dict = {}
     for name in order:
         waits = [futures[i] for i in pipeline.stage(name).inputs if i in futures]
@@ -71,12 +70,15 @@ def on_dask(params: dict, store: str, order: list[str], keys: dict[str, str], fo
         if name == "ingest":
             todo = pending_units(plan, name)
         elif name == "preprocess" and "ingest" in futures:
-            ingest_dir = futures["ingest"].result()["path"]  # the clips' motion is read from the merged ingest
-            todo = [u for u in specs_from_ingest(Path(ingest_dir), params["preprocess"])
+            futures["ingest"].result()
+            # The clips' motion is read from the merged ingest (for a remote store: its copy on this machine).
+            ingest_dir = plan.store.local_dir("ingest", keys["ingest"])
+            todo = [u for u in specs_from_ingest(ingest_dir, params["preprocess"])
                     if not unit_done(plan.store, u)]
         size = max(1, min(MAX_UNITS_PER_TASK, -(-len(todo) // UNIT_BATCHES)))
         units = [clip_units_on_worker.with_options(task_run_name=f"{name} clips {i + 1}-{i + len(batch)}")
-                 .submit(store, batch) for i in range(0, len(todo), size) for batch in [todo[i:i + size]]]
+                 .submit(store, batch, params.get("runtime"))
+                 for i in range(0, len(todo), size) for batch in [todo[i:i + size]]]
         futures[name] = stage_on_worker.with_options(task_run_name=name).submit(
             params, store, name, keys[name], name in force, wait_for=waits + units)
     wait(list(futures.values()))

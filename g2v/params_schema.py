@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Callable, NamedTuple
 
 from g2v.paramrules import (AutoOr, Bool, Choice, CountOrNames, Float, Int, JointMap, Nullable, OddOrOff, OneOf,
-                            Pattern, Rule, Str, WordVectors)
+                            Options, Pattern, Rule, Str, WordVectors)
 
 SEED = Int(min=0)
 POSITIVE = Int(min=1)
@@ -158,6 +158,8 @@ RULES: dict[str, Rule] = {
     "runtime.dask_address": OneOf(Choice(""), Pattern(r"(tcp|tls|inproc|ucx)://\S+", "tcp://host:port", "tcp://127.0.0.1:8786")),
     "runtime.progress": Bool(),
     "runtime.max_generate_seconds": Float(above=0),
+    "runtime.storage_options": Options(),
+    "runtime.lease_seconds": Float(min=1),
 }
 
 

@@ -63,10 +63,10 @@ def _slots_here() -> int:
 
 @task(name="stage", cache_policy=NO_CACHE, retries=0, log_prints=False)
 def stage_on_worker(params: dict, store: str, name: str, key: str, force: bool = False) -> dict:
+    from g2v.engine.location import open_store
     from g2v.engine.plan import build_plan
-    from g2v.engine.store import Store
 
-    plan = build_plan(params, Store(store), until=name)
+    plan = build_plan(params, open_store(store, params.get("runtime")), until=name)
     if plan.key(name) != key:
         raise RuntimeError(f"stage {name}: this worker computes key {plan.key(name)[:8]}, the flow planned "
                            f"{key[:8]}: its code or files differ from the flow's")
@@ -77,10 +77,10 @@ def stage_on_worker(params: dict, store: str, name: str, key: str, force: bool =
 
 
 @task(name="clips", cache_policy=NO_CACHE, retries=0, log_prints=False)
-def clip_units_on_worker(store: str, specs: list) -> dict:
+def clip_units_on_worker(store: str, specs: list, runtime: dict | None = None) -> dict:
     """A batch of clip units (g2v/perclip.py UnitSpec: plain values), one after the other."""
-    from g2v.engine.store import Store
+    from g2v.engine.location import open_store
     from g2v.engine.units import run_units
 
-    paths, ran = run_units(Store(store), specs)
+    paths, ran = run_units(open_store(store, runtime), specs)
     return {"computed": ran, "paths": {clip: str(p) for clip, p in paths.items()}}

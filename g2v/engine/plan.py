@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from importlib import import_module
 from pathlib import Path
@@ -19,7 +18,6 @@ from g2v import pipeline
 from g2v.engine import codehash
 from g2v.engine.codehash import code_files, code_hash
 from g2v.engine.filehash import FileHasher
-from g2v.engine.contents import load_manifest
 from g2v.engine.store import KEY_CHARS, Store
 
 
@@ -114,7 +112,9 @@ def build_plan(params: dict, store: Store, until: str | None = None) -> Plan:
     if store.is_marked():  # a folder that is not (yet) a store gets no .cache of ours
         hasher.save()
         codehash.save_import_cache(store.cache_dir / "imports.json")
-    return Plan(params, store, planned)
+    plan = Plan(params, store, planned)
+    store.prefetch(plan.artifacts)   # a remote store lists these artifacts' folders at once
+    return plan
 
 
 def _short(v: Any) -> str:
@@ -131,14 +131,14 @@ def stale_reasons(plan: Plan, name: str) -> list[str]:
         return []
     if verdict.state != "missing":
         return [verdict.reason]
-    link = plan.store.latest(name)
-    if not link.is_symlink() and not link.exists():
+    pointed = plan.store.latest_pointer(name)
+    if pointed is None:
         return ["artifact missing (never run)"]
-    last, problem = load_manifest(link)
+    last, problem = plan.store.load_manifest_of(name, pointed)
     if problem is not None:
         return [f"artifact missing; the last run's manifest is unreadable: {problem}"]
     if last is None:
-        same = link.is_symlink() and Path(os.readlink(link)).name == sp.key[:KEY_CHARS]
+        same = pointed == sp.key[:KEY_CHARS]
         return ["artifact missing (deleted)" if same else
                 "artifact missing (the last run's artifact is gone too: nothing to compare with)"]
     reasons: list[str] = []

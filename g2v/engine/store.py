@@ -30,6 +30,10 @@ from g2v.engine.contents import MANIFEST, Verdict, check_artifact, load_manifest
 from g2v.errors import ParamError
 from g2v.pipeline import BY_NAME as STAGE_NAMES
 
+# The clip units' kinds (g2v/perclip.py INGEST_UNIT, PREPROCESS_UNIT): named here, so that the store does not
+# import the per-clip code (and numpy) to list what it holds.
+UNIT_KINDS = ("ingest.clip", "preprocess.clip")
+
 KEY_CHARS = 16
 MARKER = ".g2v-store"
 MARKER_TEXT = ("gesture2vec-pipeline artifact store, format 1.\n"
@@ -48,6 +52,11 @@ class Store:
     def __init__(self, root: str | Path):
         self.root = Path(root).resolve()
         self._created = False
+
+    @property
+    def location(self) -> str:
+        """What --store names, to hand to another process (the remote store's is its URL)."""
+        return str(self.root)
 
     # --- paths -------------------------------------------------------------------------------------------
     def path(self, stage: str, key: str) -> Path:
@@ -127,6 +136,12 @@ class Store:
     def manifest(self, stage: str, key: str) -> dict | None:
         return read_manifest(self.path(stage, key))
 
+    def has_manifest(self, stage: str, key: str) -> bool:
+        return (self.path(stage, key) / MANIFEST).is_file()
+
+    def prefetch(self, artifacts: Iterable[tuple[str, str]]) -> None:
+        """Nothing to do here: a remote store lists the folders of artifacts a command is about to check."""
+
     def _stamps(self, art: Path) -> Path | None:
         # Only a store's own .cache is written to: checking a folder must never create one elsewhere.
         if not self.is_marked():
@@ -146,6 +161,30 @@ class Store:
     def latest_manifest(self, stage: str) -> dict | None:
         link = self.latest(stage)
         return read_manifest(link) if link.exists() else None
+
+    def local_dir(self, stage: str, key: str) -> Path:
+        """The artifact's files on this machine: here, where they are."""
+        return self.path(stage, key)
+
+    def latest_pointer(self, stage: str) -> str | None:
+        """The key (16 hex digits) `latest/<stage>` points at, or None when there is no pointer."""
+        link = self.latest(stage)
+        if link.is_symlink():
+            return Path(os.readlink(link)).name
+        return link.resolve().name if link.exists() else None
+
+    def load_manifest_of(self, stage: str, key16: str) -> tuple[dict | None, str | None]:
+        return load_manifest(self.root / stage / key16)
+
+    def latest_dir(self, stage: str) -> Path | None:
+        link = self.latest(stage)
+        return link.resolve() if link.exists() else None
+
+    def artifact_bytes(self, art: Path) -> int:
+        return sum(p.stat().st_size for p in art.rglob("*") if p.is_file())
+
+    def damaged_bytes(self) -> int:
+        return sum(p.stat().st_size for d in self.damaged() for p in d.rglob("*") if p.is_file())
 
     def find(self, stage: str, prefix: str) -> Path | None:
         """The one complete artifact of `stage` whose key starts with `prefix`; None for none or several."""
@@ -175,12 +214,14 @@ class Store:
                 todo.append(name)
         return found
 
-    def stored(self) -> Iterator[tuple[str, Path]]:
-        """(stage, directory) of every artifact: `<stage>/<16 hex digits>/`, nothing else."""
+    def stored(self, units: bool = False) -> Iterator[tuple[str, Path]]:
+        """(stage, directory) of every artifact: `<stage>/<16 hex digits>/`, nothing else (`units`: the clip
+        units' `<kind>/<key>/` too)."""
         if not self.root.is_dir():
             return
+        kinds = set(STAGE_NAMES) | set(UNIT_KINDS) if units else STAGE_NAMES
         for stage_dir in sorted(self.root.iterdir()):
-            if stage_dir.name not in STAGE_NAMES or stage_dir.is_symlink() or not stage_dir.is_dir():
+            if stage_dir.name not in kinds or stage_dir.is_symlink() or not stage_dir.is_dir():
                 continue
             for art in sorted(stage_dir.iterdir()):
                 if ARTIFACT_NAME.fullmatch(art.name) and art.is_dir() and not art.is_symlink():

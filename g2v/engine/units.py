@@ -18,22 +18,18 @@ from g2v.perclip import UNIT_FUNCTIONS, UnitSpec, unit_code
 log = logging.getLogger("g2v")
 
 
-def unit_path(store: Store, spec: UnitSpec) -> Path:
-    return store.path(spec.kind, spec.key)
-
-
 def unit_done(store: Store, spec: UnitSpec) -> bool:
     return store.is_complete(spec.kind, spec.key)
 
 
 def run_unit(store: Store, spec: UnitSpec) -> tuple[Path, str]:
-    """(the unit's directory, "ran" or "cached")."""
+    """(the unit's directory on this machine, "ran" or "cached")."""
     if store.is_complete(spec.kind, spec.key):
-        return unit_path(store, spec), "cached"
+        return store.local_dir(spec.kind, spec.key), "cached"
     with store.lock(spec.kind, spec.key):
         verdict = store.check(spec.kind, spec.key)
         if verdict.ok:
-            return unit_path(store, spec), "cached"
+            return store.local_dir(spec.kind, spec.key), "cached"
         if verdict.state in ("unreadable", "incomplete", "damaged"):
             where = store.set_aside_damaged(spec.kind, spec.key, verdict)
             log.warning("[%s %s] %s; moved to %s and recomputing", spec.kind, spec.clip, verdict.reason, where)

@@ -68,10 +68,21 @@ def load_service(opts: ServeOptions) -> "MotionService":
     params = load_params(opts.params_file if opts.params_file is not None else default_params_file(),
                          opts.overrides)
     with tempfile.TemporaryDirectory(prefix="g2v-serve-stamps-") as scratch:
-        return _load(opts, params, ReadOnlyStore(opts.store or default_store(), Path(scratch)))
+        return _load(opts, params, open_read_only(opts.store or default_store(), params.get("runtime"),
+                                                  Path(scratch)))
 
 
-def _load(opts: ServeOptions, params: dict, store: Store) -> "MotionService":
+def open_read_only(location, runtime: dict | None, scratch: Path):
+    """The store at `location` opened for reading only: a local one as a ReadOnlyStore (stamps in `scratch`),
+    a remote one (s3://...) refusing every write to the bucket. Its local mirror is this machine's cache of
+    the bucket's objects, not the store: the models are downloaded into it, as every command does."""
+    from g2v.engine.location import is_remote, local_root, open_store
+    if is_remote(location):
+        return open_store(location, runtime, read_only=True)
+    return ReadOnlyStore(local_root(location), scratch)
+
+
+def _load(opts: ServeOptions, params: dict, store) -> "MotionService":
     from g2v.serve.motion import MotionService
 
     key = opts.key
@@ -80,7 +91,7 @@ def _load(opts: ServeOptions, params: dict, store: Store) -> "MotionService":
         # Only keys are computed; like every g2v command this may refresh the store's .cache of file hashes.
         key = build_plan(params, store, until="translator").stages["translator"].key
         if not store.is_complete("translator", key):
-            raise FileNotFoundError(f"the translator these params train ({key[:8]}) is not in {store.root}: "
+            raise FileNotFoundError(f"the translator these params train ({key[:8]}) is not in {store.location}: "
                                     "train it with `g2v run full-pipeline --until translator` and the same "
                                     "--params/--set")
     return MotionService.load(store, key, params["generate"], opts.max_seconds)
