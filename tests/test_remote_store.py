@@ -162,6 +162,19 @@ KILLED = textwrap.dedent("""
 """)
 
 
+def test_a_store_made_by_another_process_after_the_marker_was_looked_for_is_taken_as_a_store(bucket, tmp_path):
+    """Two machines starting on one new prefix: the second looked for the marker before the first wrote it, and
+    lists the prefix after. It must find the store the first made, not refuse a prefix "it did not create"."""
+    url = f"{bucket}/race"
+    late = RemoteStore(url, mirror=tmp_path / "late")
+    assert not late.is_marked()                       # looked for: not there yet
+    first = RemoteStore(url, mirror=tmp_path / "first")
+    first.ensure()                                    # the other machine: probe, marker
+    first.objects.write("latest/dae", b"0123456789abcdef")
+    late.check_own()
+    late.ensure()
+
+
 def test_a_writer_killed_between_files_and_manifest_leaves_no_complete_artifact(bucket, tmp_path, monkeypatch):
     url = f"{bucket}/shared"
     p = subprocess.run([sys.executable, "-c", KILLED, str(TINY), url], cwd=ROOT, env=_env(tmp_path / "m1"),

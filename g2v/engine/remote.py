@@ -166,6 +166,11 @@ class RemoteStore:
     def check_own(self) -> None:
         if self.is_marked() or not self.listing:
             return
+        # Another process may have created the store between the look for the marker and the listing (two
+        # machines starting on one new prefix): its marker is there by now.
+        if MARKER in self.listing or self._marker_present():
+            self._marked = True
+            return
         if all(rel.split("/", 1)[0] in _STORE_ENTRIES for rel in self.listing):
             return  # only what a store writes (a store pushed by hand without its marker)
         raise NotAStoreError(
