@@ -35,7 +35,8 @@ from typing import Iterable, Iterator
 from g2v.engine.contents import HASH, MANIFEST, Verdict, check_artifact, file_digest, remember
 from g2v.engine.lease import lease_claim, lease_lock, live_lease_claims
 from g2v.engine.objects import ObjectStat, open_objects
-from g2v.engine.store import ARTIFACT_NAME, KEY_CHARS, MARKER, MARKER_TEXT, UNIT_KINDS, NotAStoreError, now_iso
+from g2v.engine.store import (ARTIFACT_NAME, KEY_CHARS, MARKER, MARKER_TEXT, UNIT_KINDS, NotAStoreError,
+                             StoreLayout, now_iso)
 from g2v.pipeline import BY_NAME
 
 STAGE_NAMES = frozenset(BY_NAME)
@@ -50,7 +51,7 @@ def mirror_for(url: str) -> Path:
     return base / hashlib.sha256(url.rstrip("/").encode()).hexdigest()[:16]
 
 
-class RemoteStore:
+class RemoteStore(StoreLayout):
     """The same interface as g2v.engine.store.Store, on objects plus a local mirror."""
 
     def __init__(self, url: str, storage_options: dict | None = None, lease_seconds: float | None = None,
@@ -137,25 +138,9 @@ class RemoteStore:
     def rel(stage: str, key: str) -> str:
         return f"{stage}/{key[:KEY_CHARS]}"
 
-    def path(self, stage: str, key: str) -> Path:
-        """Where the artifact's files are (or will be) on this machine."""
-        return self.root / stage / key[:KEY_CHARS]
-
-    def latest(self, stage: str) -> Path:
-        return self.root / "latest" / stage
-
-    @property
-    def cache_dir(self) -> Path:
-        return self.root / ".cache"
-
     @property
     def damaged_dir(self) -> str:
         return f"{self.location}/.damaged"
-
-    @property
-    def prefect_home(self) -> Path:
-        """PREFECT_HOME for runs on this store: Prefect's state is this machine's, in the mirror."""
-        return self.root / ".prefect"
 
     # --- whose folder --------------------------------------------------------------------------------------
     def is_marked(self) -> bool:
@@ -167,8 +152,8 @@ class RemoteStore:
         if self.is_marked() or not self.listing:
             return
         # Another process may have created the store between the look for the marker and the listing (two
-        # machines starting on one new prefix): its marker is there by now.
-        if MARKER in self.listing or self._marker_present():
+        # machines starting on one new prefix): its marker is in the listing by now.
+        if MARKER in self.listing:
             self._marked = True
             return
         if all(rel.split("/", 1)[0] in _STORE_ENTRIES for rel in self.listing):
@@ -326,9 +311,6 @@ class RemoteStore:
             verdict.state, verdict.problems = "damaged", damaged
         return verdict
 
-    def is_complete(self, stage: str, key: str) -> bool:
-        return self.check(stage, key).ok
-
     def local_dir(self, stage: str, key: str) -> Path:
         """The artifact's files on this machine, downloaded into the mirror where missing or changed. Call it
         for an artifact found complete."""
@@ -426,28 +408,6 @@ class RemoteStore:
         hits = [n for n in sorted(names) if ARTIFACT_NAME.fullmatch(n) and n.startswith(prefix[:KEY_CHARS])
                 and self._check(stage, n, None, False).ok]
         return self.path(stage, hits[0]) if len(hits) == 1 else None
-
-    def upstream(self, stage: str, key: str) -> dict[str, Path]:
-        """The artifact (stage, key) and every artifact behind it, by the input keys their manifests record:
-        stage -> its folder on this machine (downloaded into the mirror). Each must still match its content
-        hashes (FileNotFoundError naming the first that does not)."""
-        verdict = self.check(stage, key)
-        if not verdict.ok:
-            raise FileNotFoundError(f"{stage} artifact {key[:8]}: {verdict.reason}; rerun the pipeline")
-        keys = {stage: key}
-        todo = [stage]
-        while todo:
-            below = todo.pop()
-            for name, k in (self.manifest(below, keys[below]) or {}).get("inputs", {}).items():
-                if name in keys:
-                    continue
-                verdict = self.check(name, k)
-                if not verdict.ok:
-                    raise FileNotFoundError(f"{name} artifact {k[:8]} behind {stage} {key[:8]}: {verdict.reason}; "
-                                            "rerun the pipeline")
-                keys[name] = k
-                todo.append(name)
-        return {name: self.local_dir(name, k) for name, k in keys.items()}
 
     def artifact_bytes(self, art: Path) -> int:
         return sum(st.size for st in self._under(f"{art.parent.name}/{art.name}").values())

@@ -48,18 +48,16 @@ class NotAStoreError(ParamError):
     """--store names a folder that g2v did not create."""
 
 
-class Store:
-    def __init__(self, root: str | Path):
-        self.root = Path(root).resolve()
-        self._created = False
+class StoreLayout:
+    """What a local store and a remote store's mirror share: the folders under `root` (an artifact's
+    `<stage>/<key16>/`, `latest/`, `.cache/`, `.prefect/`) and the walk from an artifact to every one behind
+    it. A subclass provides `check`, `manifest` and `local_dir`."""
 
-    @property
-    def location(self) -> str:
-        """What --store names, to hand to another process (the remote store's is its URL)."""
-        return str(self.root)
+    root: Path
 
     # --- paths -------------------------------------------------------------------------------------------
     def path(self, stage: str, key: str) -> Path:
+        """Where the artifact's files are (or will be) on this machine."""
         return self.root / stage / key[:KEY_CHARS]
 
     def latest(self, stage: str) -> Path:
@@ -71,8 +69,46 @@ class Store:
 
     @property
     def prefect_home(self) -> Path:
-        """PREFECT_HOME for runs on this store (g2v/engine/prefect_env.py): Prefect's state stays with it."""
+        """PREFECT_HOME for runs on this store (g2v/engine/prefect_env.py): Prefect's state stays on this
+        machine, with the store or its mirror."""
         return self.root / ".prefect"
+
+    def is_complete(self, stage: str, key: str) -> bool:
+        return self.check(stage, key).ok
+
+    def upstream(self, stage: str, key: str) -> dict[str, Path]:
+        """The artifact (stage, key) and every artifact behind it, by the input keys their manifests record:
+        stage -> its folder on this machine (`local_dir`). Each must still match its content hashes
+        (FileNotFoundError naming the first that does not), so nothing is ever read from behind a damaged
+        artifact."""
+        verdict = self.check(stage, key)
+        if not verdict.ok:
+            raise FileNotFoundError(f"{stage} artifact {key[:8]}: {verdict.reason}; rerun the pipeline")
+        keys = {stage: key}
+        todo = [stage]
+        while todo:
+            below = todo.pop()
+            for name, k in (self.manifest(below, keys[below]) or {}).get("inputs", {}).items():
+                if name in keys:
+                    continue
+                verdict = self.check(name, k)
+                if not verdict.ok:
+                    raise FileNotFoundError(f"{name} artifact {k[:8]} behind {stage} {key[:8]}: {verdict.reason}; "
+                                            "rerun the pipeline")
+                keys[name] = k
+                todo.append(name)
+        return {name: self.local_dir(name, k) for name, k in keys.items()}
+
+
+class Store(StoreLayout):
+    def __init__(self, root: str | Path):
+        self.root = Path(root).resolve()
+        self._created = False
+
+    @property
+    def location(self) -> str:
+        """What --store names, to hand to another process (the remote store's is its URL)."""
+        return str(self.root)
 
     @property
     def damaged_dir(self) -> Path:
@@ -155,9 +191,6 @@ class Store:
     def check_dir(self, art: Path, key: str | None = None, full: bool = False) -> Verdict:
         return check_artifact(art, key, self._stamps(art), full)
 
-    def is_complete(self, stage: str, key: str) -> bool:
-        return self.check(stage, key).ok
-
     def latest_manifest(self, stage: str) -> dict | None:
         link = self.latest(stage)
         return read_manifest(link) if link.exists() else None
@@ -191,28 +224,6 @@ class Store:
         folder = self.root / stage
         hits = [p for p in folder.glob(prefix[:KEY_CHARS] + "*") if self.check_dir(p).ok] if folder.is_dir() else []
         return hits[0] if len(hits) == 1 else None
-
-    def upstream(self, stage: str, key: str) -> dict[str, Path]:
-        """The artifact (stage, key) and every artifact behind it, by the input keys their manifests record:
-        stage -> its folder. Each must still match its content hashes (FileNotFoundError naming the first that
-        does not), so nothing is ever read from behind a damaged artifact."""
-        verdict = self.check(stage, key)
-        if not verdict.ok:
-            raise FileNotFoundError(f"{stage} artifact {key[:8]}: {verdict.reason}; rerun the pipeline")
-        found = {stage: self.path(stage, key)}
-        todo = [stage]
-        while todo:
-            below = todo.pop()
-            for name, k in (read_manifest(found[below]) or {}).get("inputs", {}).items():
-                if name in found:
-                    continue
-                verdict = self.check(name, k)
-                if not verdict.ok:
-                    raise FileNotFoundError(f"{name} artifact {k[:8]} behind {stage} {key[:8]}: {verdict.reason}; "
-                                            "rerun the pipeline")
-                found[name] = self.path(name, k)
-                todo.append(name)
-        return found
 
     def stored(self, units: bool = False) -> Iterator[tuple[str, Path]]:
         """(stage, directory) of every artifact: `<stage>/<16 hex digits>/`, nothing else (`units`: the clip
