@@ -414,25 +414,22 @@ class S3Objects(Objects):
                 return out
             token = page["NextContinuationToken"]
 
-    def stat(self, rel: str) -> ObjectStat:
+    def _call_on(self, op: str, rel: str):
+        """`op` on the object `rel`; a missing object raises FileNotFoundError naming it."""
         from botocore.exceptions import ClientError
         try:
-            head = self._call("head_object", Key=self._key(rel))
+            return self._call(op, Key=self._key(rel))
         except ClientError as e:
             if _not_found(e):
                 raise FileNotFoundError(f"{self.url}/{rel}") from None
             raise
+
+    def stat(self, rel: str) -> ObjectStat:
+        head = self._call_on("head_object", rel)
         return ObjectStat(int(head.get("ContentLength") or 0), str(head.get("ETag", "")).strip('"'))
 
     def read(self, rel: str) -> bytes:
-        from botocore.exceptions import ClientError
-        try:
-            got = self._call("get_object", Key=self._key(rel))
-        except ClientError as e:
-            if _not_found(e):
-                raise FileNotFoundError(f"{self.url}/{rel}") from None
-            raise
-        with got["Body"] as body:
+        with self._call_on("get_object", rel)["Body"] as body:
             return body.read()
 
     def read_many(self, rels: list[str]) -> dict[str, bytes]:
