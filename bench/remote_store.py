@@ -29,14 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "tests" / "tiny_params.yaml"
 
-
-def timed(cmd: list[str], env: dict) -> tuple[float, str]:
-    t0 = time.perf_counter()
-    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if r.returncode != 0:
-        sys.exit(f"failed: {' '.join(cmd)}\n{r.stdout}\n{r.stderr}")
-    return wall, r.stdout
+from noop_rerun import timed  # noqa: E402  (bench/ is the script's folder, first on sys.path)
 
 
 def load() -> str:
