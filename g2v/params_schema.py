@@ -72,6 +72,7 @@ RULES: dict[str, Rule] = {
     "vqvae.soft_decode": Choice("code", "mixture"),
     "vqvae.soft_codebook_loss": Choice("expected", "mixture"),
     "vqvae.anneal_to": Float(min=1),
+    "vqvae.assign": Choice("decoded", "encoder"),
     "vqvae.lr": LR,
     "vqvae.epochs": AutoOr(POSITIVE),
     "vqvae.batch_size": AutoOr(POSITIVE),

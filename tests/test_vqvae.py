@@ -268,9 +268,11 @@ def test_training_metrics_are_consistent(trained, data):
         x = torch.from_numpy(val)
         recon, tokens, _ = model(x)
         assert torch.mean((recon - x) ** 2).item() == pytest.approx(metrics["val_recon_mse"], rel=1e-4)
-        token_recon = model.decode_tokens(tokens)
+        # the token-only error is that of the tokens the later stages get (config.assign), at most the encoder's
+        token_recon = model.decode_tokens(torch.from_numpy(tokenize(model, val)))
         assert torch.mean((token_recon - x) ** 2).item() == pytest.approx(
             metrics["val_token_recon_mse"], rel=1e-4)
+        assert metrics["val_token_recon_mse"] <= torch.mean((model.decode_tokens(tokens) - x) ** 2).item() + 1e-7
     assert metrics["val_recon_mse"] == pytest.approx(curve["val_recon"].min(), rel=1e-4)  # best kept
     train_tokens = tokenize(model, train)
     assert metrics["ppl_vq"] == pytest.approx(token_perplexity(train_tokens, 16))
@@ -327,3 +329,37 @@ def test_bad_inputs_are_rejected(data):
         train_vqvae(train[:10], val, tiny_config("none"), epochs=1, batch_size=8,
                     patience=None, seed=0)
     assert tokenize(VQVAE(tiny_config("hard")), np.empty((0, N_FRAMES, DIM))).shape == (0,)
+
+
+@pytest.mark.parametrize("quantizer", ["soft", "hard", "none"])
+def test_tokenize_assigns_by_decoding_or_by_the_encoder(quantizer):
+    """assign "decoded": each chunk's token is the code whose decoding is nearest the chunk (checked one code at
+    a time), so its token-only error is never above the encoder rule's; "encoder": quantize's own tokens."""
+    torch.manual_seed(0)
+    chunks, _ = clustered_chunks(6, seed=1)
+    by = {}
+    for assign in ("decoded", "encoder"):
+        torch.manual_seed(0)
+        model = VQVAE(tiny_config(quantizer, assign=assign)).eval()
+        with torch.no_grad():
+            if quantizer == "none":
+                model.set_centroids(torch.randn(16, 64))
+            else:
+                model.quantizer.codebook.normal_()
+        by[assign] = tokens = tokenize(model, chunks, batch_size=5)
+        x = torch.from_numpy(chunks)
+        with torch.no_grad():
+            decoded = model.decode_tokens(torch.arange(16))                        # (K, n, D)
+            errors = ((x[:, None] - decoded[None]) ** 2).sum(dim=(2, 3))           # (N, K)
+            if assign == "decoded":
+                assert np.array_equal(tokens, errors.argmin(-1).numpy())
+            else:
+                assert np.array_equal(tokens, model.quantize(model.encode(x))[1].numpy())
+        by[assign + "_error"] = errors.gather(1, torch.from_numpy(tokens)[:, None]).sum().item()
+    assert by["decoded_error"] <= by["encoder_error"]
+    assert not np.array_equal(by["decoded"], by["encoder"])  # the rules differ on these random codes
+
+
+def test_assign_must_be_known():
+    with pytest.raises(ValueError, match="assign"):
+        tiny_config("soft", assign="nearest")

@@ -58,6 +58,7 @@ from g2v.models.batches import iterate_minibatches
 
 QUANTIZERS = ("soft", "hard", "none")
 SOFT_SCALES = ("per_dim", "full")
+ASSIGNS = ("decoded", "encoder")
 CODEBOOK_INITS = ("data", "uniform")
 
 
@@ -85,6 +86,7 @@ class VQVAEConfig:
     soft_decode: str = "code"        # soft VQ: what the decoder sees in training: code (argmax) | mixture (eq. 4)
     soft_codebook_loss: str = "expected"  # expected: sum_k p_k |mu_k - sg z_e|^2 | mixture: MSE(sum_k p_k mu_k, sg z_e)
     anneal_to: float = 1.0           # soft VQ: final logit sharpness (1 = no annealing)
+    assign: str = "decoded"          # tokenize: decoded (code whose decoding is nearest) | encoder (eq. 3)
 
     def __post_init__(self) -> None:
         if self.quantizer not in QUANTIZERS:
@@ -93,6 +95,8 @@ class VQVAEConfig:
         if self.soft_scale not in SOFT_SCALES:
             raise ValueError(f"VQVAEConfig.soft_scale must be one of {SOFT_SCALES}, "
                              f"got {self.soft_scale!r}")
+        if self.assign not in ASSIGNS:
+            raise ValueError(f"VQVAEConfig.assign must be one of {ASSIGNS}, got {self.assign!r}")
         if self.codebook_init not in CODEBOOK_INITS:
             raise ValueError(f"VQVAEConfig.codebook_init must be one of {CODEBOOK_INITS}, "
                              f"got {self.codebook_init!r}")
@@ -371,19 +375,32 @@ def encode_all(model: VQVAE, chunks: torch.Tensor, batch_size: int) -> torch.Ten
 
 @torch.no_grad()
 def tokenize(model: VQVAE, chunks: np.ndarray, batch_size: int = 256) -> np.ndarray:
-    """Token id per chunk, (N, n, D) -> (N,) int64, with the model in eval mode."""
+    """Token id per chunk, (N, n, D) -> (N,) int64, with the model in eval mode.
+
+    config.assign "encoder" is the paper's rule: the code nearest the chunk's encoder output (for soft VQ the
+    most probable one). "decoded" takes the code whose decoding lies nearest the chunk itself, the error that
+    generation pays when it decodes the token; the encoder's nearest code can be a poorer one, because the
+    encoder is trained for the mixture and the decoder, not for the choice. Measured on the demo and the studio
+    corpus, it keeps more of the low-energy gestures (a head nod or shake) in tokens of their own (README).
+    """
     chunks = np.asarray(chunks, dtype=np.float32)
     if chunks.ndim == 3 and len(chunks) == 0:
         return np.empty(0, dtype=np.int64)
     check_chunks("chunks", chunks, model.config)
     model.eval()
+    if model.quantizer is None and not bool(model.centroids_fitted):
+        raise RuntimeError("this VAE has no KMeans centroids yet: it cannot tokenise")
     device = next(model.parameters()).device
     x = torch.from_numpy(chunks).to(device)
+    decoded = None
+    if model.config.assign == "decoded":
+        K = model.config.codebook_size
+        decoded = model.decode_tokens(torch.arange(K, device=device)).flatten(1)  # (K, n * D)
     out = []
     for idx in iterate_minibatches(len(x), batch_size, shuffle=False):
-        _, tokens, _, _ = model.quantize(model.encode(x[idx]))
+        if decoded is None:
+            _, tokens, _, _ = model.quantize(model.encode(x[idx]))
+        else:
+            tokens = squared_distances(x[idx].flatten(1), decoded).argmin(-1)
         out.append(tokens.cpu())
-    tokens = torch.cat(out).numpy().astype(np.int64)
-    if (tokens < 0).any():
-        raise RuntimeError("this VAE has no KMeans centroids yet: it cannot tokenise")
-    return tokens
+    return torch.cat(out).numpy().astype(np.int64)
