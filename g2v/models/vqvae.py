@@ -44,6 +44,9 @@ Choices the paper leaves open, and the released code's alternatives as options:
   The reseeding itself is done by the training loop via `reseed_codes`. Default on: it raised
   PPL_VQ and lowered reconstruction error on the tiny clustered test data and, given enough steps,
   at the paper's sizes (figures: bench/vqvae_dead_codes.py).
+- A chunk's token after training (assign, used by `tokenize`): "encoder" is eq. 3, the code nearest the
+  encoder output; "decoded" (default) is the code whose decoding lies nearest the chunk, which is the error
+  generation pays and what a token's retrieved chunks should share. Training is the same either way.
 """
 from __future__ import annotations
 
