@@ -73,6 +73,7 @@ RULES: dict[str, Rule] = {
     "vqvae.soft_codebook_loss": Choice("expected", "mixture"),
     "vqvae.anneal_to": Float(min=1),
     "vqvae.assign": Choice("decoded", "encoder"),
+    "vqvae.velocity_weight": WEIGHT,
     "vqvae.lr": LR,
     "vqvae.epochs": AutoOr(POSITIVE),
     "vqvae.batch_size": AutoOr(POSITIVE),

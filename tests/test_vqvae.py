@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from torch.nn import functional as F
 from scipy.stats import multivariate_normal
 
 from g2v.models.vqvae import VQVAE, VQVAEConfig, squared_distances
@@ -363,3 +364,28 @@ def test_tokenize_assigns_by_decoding_or_by_the_encoder(quantizer):
 def test_assign_must_be_known():
     with pytest.raises(ValueError, match="assign"):
         tiny_config("soft", assign="nearest")
+
+
+def test_velocity_term_of_the_loss_and_of_the_assignment():
+    from g2v.models.vqvae import chunk_error
+    from g2v.train.vqvae import velocity_scale
+
+    chunks, _ = clustered_chunks(5, seed=2)
+    x = torch.from_numpy(chunks)
+    step = float((np.diff(chunks.astype(np.float64), axis=1) ** 2).mean())
+    assert velocity_scale(chunks) == pytest.approx(chunks.reshape(-1, DIM).astype(np.float64).var(0).mean() / step)
+    recon = x + 0.1 * torch.randn_like(x)
+    plain = tiny_config("hard")
+    assert chunk_error(recon, x, plain).item() == pytest.approx(F.mse_loss(recon, x).item())
+    weighted = tiny_config("hard", velocity_weight=0.5, velocity_scale=3.0)
+    expected = F.mse_loss(recon, x) + 1.5 * F.mse_loss(recon.diff(dim=1), x.diff(dim=1))
+    assert chunk_error(recon, x, weighted).item() == pytest.approx(expected.item())
+    # "decoded" assignment under a velocity weight: the code with the least chunk_error, one code at a time
+    torch.manual_seed(0)
+    model = VQVAE(tiny_config("hard", velocity_weight=4.0, velocity_scale=2.0)).eval()
+    with torch.no_grad():
+        model.quantizer.codebook.normal_()
+        decoded = model.decode_tokens(torch.arange(16))
+        brute = [int(np.argmin([chunk_error(decoded[k:k + 1], x[i:i + 1], model.config).item() for k in range(16)]))
+                 for i in range(len(x))]
+    assert tokenize(model, chunks).tolist() == brute

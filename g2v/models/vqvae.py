@@ -50,6 +50,7 @@ Choices the paper leaves open, and the released code's alternatives as options:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,6 +91,8 @@ class VQVAEConfig:
     soft_codebook_loss: str = "expected"  # expected: sum_k p_k |mu_k - sg z_e|^2 | mixture: MSE(sum_k p_k mu_k, sg z_e)
     anneal_to: float = 1.0           # soft VQ: final logit sharpness (1 = no annealing)
     assign: str = "decoded"          # tokenize: decoded (code whose decoding is nearest) | encoder (eq. 3)
+    velocity_weight: float = 0.0     # weight of the frame-difference error beside the frame error (0 = paper)
+    velocity_scale: float = 1.0      # the data's value variance / mean squared frame difference (set by training)
 
     def __post_init__(self) -> None:
         if self.quantizer not in QUANTIZERS:
@@ -98,6 +101,9 @@ class VQVAEConfig:
         if self.soft_scale not in SOFT_SCALES:
             raise ValueError(f"VQVAEConfig.soft_scale must be one of {SOFT_SCALES}, "
                              f"got {self.soft_scale!r}")
+        if self.velocity_weight < 0 or self.velocity_scale <= 0:
+            raise ValueError(f"VQVAEConfig: need velocity_weight >= 0 and velocity_scale > 0, got "
+                             f"{self.velocity_weight} and {self.velocity_scale}")
         if self.assign not in ASSIGNS:
             raise ValueError(f"VQVAEConfig.assign must be one of {ASSIGNS}, got {self.assign!r}")
         if self.codebook_init not in CODEBOOK_INITS:
@@ -168,6 +174,26 @@ def squared_distances(z: torch.Tensor, codebook: torch.Tensor) -> torch.Tensor:
 def vq_losses(z_e: torch.Tensor, z_q: torch.Tensor, beta: float) -> tuple[torch.Tensor, torch.Tensor]:
     """(codebook term MSE(z_q, sg z_e), commitment term beta * MSE(z_e, sg z_q))."""
     return F.mse_loss(z_q, z_e.detach()), beta * F.mse_loss(z_e, z_q.detach())
+
+
+def chunk_error(recon: torch.Tensor, x: torch.Tensor, c: VQVAEConfig) -> torch.Tensor:
+    """Reconstruction loss of (B, n, D) chunks: MSE of the frames plus velocity_weight times the MSE of the
+    frame differences, scaled by velocity_scale so that the weight means the same on any data."""
+    loss = F.mse_loss(recon, x)
+    if c.velocity_weight > 0 and x.shape[1] > 1:
+        loss = loss + c.velocity_weight * c.velocity_scale * F.mse_loss(recon.diff(dim=1), x.diff(dim=1))
+    return loss
+
+
+def chunk_features(x: torch.Tensor, c: VQVAEConfig) -> torch.Tensor:
+    """(B, n, D) -> (B, F): squared distances between these rows are chunk_error's sum over a chunk, up to
+    a constant factor, so the nearest decoded code under it is the nearest in the training loss."""
+    B, n, D = x.shape
+    feats = [x.reshape(B, -1) / math.sqrt(n * D)]
+    if c.velocity_weight > 0 and n > 1:
+        scale = math.sqrt(c.velocity_weight * c.velocity_scale / ((n - 1) * D))
+        feats.append(x.diff(dim=1).reshape(B, -1) * scale)
+    return torch.cat(feats, dim=1)
 
 
 class SoftQuantizer(nn.Module):
@@ -337,8 +363,9 @@ class VQVAE(nn.Module):
             codebook_term, commit_term = vq_losses(z_e, z_q, self.config.beta)
             recon = self.decode(z_e + (z_q - z_e).detach())             # (B, n, D)
         recon_loss = F.mse_loss(recon, x)
+        fit_loss = chunk_error(recon, x, c)
         losses = {"recon": recon_loss, "codebook": codebook_term, "commit": commit_term,
-                  "total": recon_loss + codebook_term + commit_term}
+                  "total": fit_loss + codebook_term + commit_term}
         return recon, tokens, losses
 
     def _forward_vae(self, x: torch.Tensor
@@ -350,7 +377,8 @@ class VQVAE(nn.Module):
         _, tokens, _, _ = self.quantize(mu)
         recon_loss = F.mse_loss(recon, x)
         kl = (-0.5 * (1.0 + logvar - mu.pow(2) - logvar.exp()).sum(-1)).mean()
-        losses = {"recon": recon_loss, "kl": kl, "total": recon_loss + self.config.kl_weight * kl}
+        losses = {"recon": recon_loss, "kl": kl,
+                  "total": chunk_error(recon, x, self.config) + self.config.kl_weight * kl}
         return recon, tokens, losses
 
 
@@ -398,12 +426,12 @@ def tokenize(model: VQVAE, chunks: np.ndarray, batch_size: int = 256) -> np.ndar
     decoded = None
     if model.config.assign == "decoded":
         K = model.config.codebook_size
-        decoded = model.decode_tokens(torch.arange(K, device=device)).flatten(1)  # (K, n * D)
+        decoded = chunk_features(model.decode_tokens(torch.arange(K, device=device)), model.config)  # (K, F)
     out = []
     for idx in iterate_minibatches(len(x), batch_size, shuffle=False):
         if decoded is None:
             _, tokens, _, _ = model.quantize(model.encode(x[idx]))
         else:
-            tokens = squared_distances(x[idx].flatten(1), decoded).argmin(-1)
+            tokens = squared_distances(chunk_features(x[idx], model.config), decoded).argmin(-1)
         out.append(tokens.cpu())
     return torch.cat(out).numpy().astype(np.int64)

@@ -14,7 +14,7 @@ from g2v import sizing
 from g2v.models.vqvae import VQVAEConfig
 from g2v.tables import clip_rows, read_vectors
 from g2v.train.fit import save_trained
-from g2v.train.vqvae import make_chunks, train_vqvae
+from g2v.train.vqvae import make_chunks, train_vqvae, velocity_scale
 
 
 def clip_chunks(meta, z: np.ndarray, split: str, n: int, stride: int) -> np.ndarray:
@@ -39,6 +39,7 @@ def run(ctx) -> dict:
     config = VQVAEConfig(input_dim=z.shape[1], chunk_len=n, hidden=p["hidden"], latent_dim=p["latent_dim"],
                          codebook_size=K, quantizer=p["quantizer"], beta=p["beta"],
                          kl_weight=p["kl_weight"], reseed_dead_codes=p["reseed_dead_codes"],
+                         velocity_weight=p.get("velocity_weight", 0.0), velocity_scale=velocity_scale(train),
                          **{k: p[k] for k in ("soft_decode", "soft_codebook_loss", "anneal_to", "assign") if k in p})
     model, curve, metrics = train_vqvae(train, val, config, epochs=epochs, batch_size=batch,
                                         lr=p["lr"], patience=p["patience"], seed=p["seed"], device=ctx.device,

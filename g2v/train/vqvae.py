@@ -44,6 +44,17 @@ def make_chunks(latents: np.ndarray, n: int, stride: int) -> np.ndarray:
     return latents[starts[:, None] + np.arange(n)[None, :]]
 
 
+def velocity_scale(chunks: np.ndarray) -> float:
+    """Variance of the chunks' values over the mean squared frame-to-frame difference: VQVAEConfig.velocity_scale,
+    which makes a velocity_weight of 1 weigh velocity errors as much as frame errors, relative to their sizes."""
+    chunks = np.asarray(chunks, dtype=np.float64)
+    if chunks.ndim != 3 or chunks.shape[1] < 2 or len(chunks) == 0:
+        return 1.0
+    step = float((np.diff(chunks, axis=1) ** 2).mean())
+    spread = float(chunks.reshape(-1, chunks.shape[-1]).var(axis=0).mean())
+    return spread / step if step > 0 and spread > 0 else 1.0
+
+
 def token_perplexity(tokens: np.ndarray | torch.Tensor, codebook_size: int) -> float:
     """exp(-sum p log p) of the token histogram: 1 = one code used, K = all used equally."""
     tokens = torch.as_tensor(tokens).flatten().cpu()
