@@ -13,6 +13,7 @@ vqvae:
   soft_decode: mixture       # eq. 4: the decoder sees the soft mixture of codes
   soft_codebook_loss: mixture  # eq. 5: the mixture pulled to the encoder output
   assign: encoder            # a chunk's token: the most probable code of its encoder output
+  velocity_weight: 0.0       # reconstruction error on the frames only
   epochs: 10                 # the released code's VQ-VAE schedule
   batch_size: 128
 

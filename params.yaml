@@ -64,7 +64,7 @@ vqvae:
   soft_codebook_loss: expected  # soft VQ codes: expected (each code pulled to its members by p) | mixture (eq. 5)
   anneal_to: 1.0             # soft VQ: final sharpness of the assignments (1 = none; e.g. 100 anneals to hard)
   assign: decoded            # a chunk's token: decoded (the code whose decoding is nearest the chunk) | encoder (paper)
-  velocity_weight: 0.0       # frame-difference error beside the frame error in the loss and in `assign` (0 = paper)
+  velocity_weight: 1.0       # frame-difference error beside the frame error, in the loss and in `assign` (0 = paper)
   lr: 0.001
   epochs: auto               # auto: 30,000 chunk presentations, in [10, 100] (10 at the paper's scale)
   batch_size: auto           # auto: a power of two near training chunks / 32, in [16, 128]

@@ -47,6 +47,11 @@ Choices the paper leaves open, and the released code's alternatives as options:
 - A chunk's token after training (assign, used by `tokenize`): "encoder" is eq. 3, the code nearest the
   encoder output; "decoded" (default) is the code whose decoding lies nearest the chunk, which is the error
   generation pays and what a token's retrieved chunks should share. Training is the same either way.
+- Reconstruction error (velocity_weight, `chunk_error`): the paper's is the MSE of the frames. A weight w adds
+  w times the MSE of the frame differences, scaled by the data's value variance over its mean squared frame
+  difference (velocity_scale) so that w = 1 weighs the two alike on any corpus. Quick oscillations (a nod, a
+  shake) and a gesture's timing change a chunk's frames little but its frame differences much; the same error
+  decides `assign`.
 """
 from __future__ import annotations
 
