@@ -115,7 +115,7 @@ def test_a_token_alone_decodes_to_its_gesture_not_the_mean_chunk(store):
     # The rule: 512 * sqrt(240 / 14640) = 65.6 -> 64 codes for the 240 non-overlapping training chunks.
     assert m["codebook_size"] == chosen["vqvae.codebook_size"]["value"] == 64
     # A token that decodes to the mean chunk scores about 1.0 here (the paper's soft mixture decoding measured
-    # 0.997 on a held-out corpus). Measured 0.553 (KMeans 0.527 on the same chunks).
+    # 0.997 on a held-out corpus). Measured 0.543 (KMeans 0.527 on the same chunks).
     assert m["token_ratio"] < 0.8 and m["token_ratio"] < 1.15 * km
     assert m["codes_used"] >= 0.75 * m["codebook_size"]
 
@@ -126,7 +126,7 @@ def test_translator_beats_the_majority_token(store):
     m = _metrics(store, "translator")
     print(f"\ntranslator val token accuracy {m['val_token_acc']:.3f}, majority token {m['majority_acc']:.3f}, "
           f"BLEU-4 {m['val_bleu4']:.3f}")
-    # Measured 0.238 against 0.068: most chunks are idle, on tokens no word predicts.
+    # Measured 0.300 against 0.036: most chunks are idle, on tokens no word predicts.
     assert m["val_token_acc"] > m["majority_acc"] + 0.05
 
 
@@ -142,7 +142,7 @@ def test_proposed_shows_the_planted_gestures_far_more_often_than_random_chunks(s
     theirs = planted_rate(read_system(random_dir), _relation(store), 20.0, clips)
     print(f"planted-gesture rate on {ours['n_events']} trigger words: proposed {ours['rate']:.2f} "
           f"{ours['per_gesture']}, random training chunks {theirs['rate']:.2f}")
-    # Measured 0.77 (17 of 22; the nod, neck and head only, 1 of 4) against 0.00.
+    # Measured 0.77 (17 of 22; the nod, neck and head only, 0 of 4) against 0.00.
     assert ours["n_events"] >= 15
     assert ours["rate"] >= 0.45 and ours["rate"] >= theirs["rate"] + 0.3
 
