@@ -199,8 +199,8 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
         model.set_centroids(torch.from_numpy(kmeans.cluster_centers_).float())
 
     val_recon, val_token_recon, val_tokens = evaluate(model, x_val, batch_size, assigned=True)
-    # Tokens only (encoder + quantiser): decoding every training chunk twice for nothing was a fifth of
-    # a short run's time (bench/train.py).
+    # Tokens only (`tokenize`, which decodes the K codes, not the chunks): decoding every training chunk
+    # twice for nothing was a fifth of a short run's time (bench/train.py).
     train_tokens = torch.from_numpy(tokenize(model, train, batch_size))
     mean_chunk_mse = float(((val - train.mean(axis=0)) ** 2).mean())
     metrics = {
