@@ -39,8 +39,9 @@ def run(ctx) -> dict:
     config = VQVAEConfig(input_dim=z.shape[1], chunk_len=n, hidden=p["hidden"], latent_dim=p["latent_dim"],
                          codebook_size=K, quantizer=p["quantizer"], beta=p["beta"],
                          kl_weight=p["kl_weight"], reseed_dead_codes=p["reseed_dead_codes"],
-                         velocity_weight=p.get("velocity_weight", 0.0), velocity_scale=velocity_scale(train),
-                         **{k: p[k] for k in ("soft_decode", "soft_codebook_loss", "anneal_to", "assign") if k in p})
+                         velocity_scale=velocity_scale(train),
+                         **{k: p[k] for k in ("soft_decode", "soft_codebook_loss", "anneal_to", "assign",
+                                              "velocity_weight") if k in p})
     model, curve, metrics = train_vqvae(train, val, config, epochs=epochs, batch_size=batch,
                                         lr=p["lr"], patience=p["patience"], seed=p["seed"], device=ctx.device,
                                         progress=ctx.show_progress)

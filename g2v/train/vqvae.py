@@ -67,32 +67,32 @@ def token_perplexity(tokens: np.ndarray | torch.Tensor, codebook_size: int) -> f
 
 
 @torch.no_grad()
-def evaluate(model: VQVAE, chunks: torch.Tensor, batch_size: int,
-             token_mse: bool = True, assigned: bool = False) -> tuple[float, float, torch.Tensor]:
+def evaluate(model: VQVAE, chunks: torch.Tensor, batch_size: int, token_mse: bool = True,
+             tokens: torch.Tensor | None = None) -> tuple[float, float, torch.Tensor]:
     """(reconstruction MSE via the quantised latent, MSE via decode_tokens, tokens) in eval mode.
 
     The token MSE is what generation gets (the decoder sees a code vector, not a soft mixture);
     it is NaN for a VAE without centroids, and when token_mse is False (the per-epoch check,
     which needs only the first: a second decoder pass would cost a third of the evaluation).
-    Its tokens are the encoder's (the training path, what the per-epoch monitor sees) or, with
-    assigned, those of `tokenize` under the model's config.assign (what the later stages get).
+    Its tokens are the encoder's (the training path, what the per-epoch monitor sees) unless
+    `tokens` (N,) gives them, e.g. those of `tokenize` (what the later stages get).
     """
     model.eval()
-    sq, sq_tok, tokens = 0.0, 0.0 if token_mse else float("nan"), []
+    sq, sq_tok, chosen = 0.0, 0.0 if token_mse else float("nan"), []
     for idx in iterate_minibatches(len(chunks), batch_size, shuffle=False):
         x = chunks[idx]
         recon, tok, _ = model(x)
         sq += ((recon - x) ** 2).sum().item()
-        if token_mse and assigned:
-            tok = torch.from_numpy(tokenize(model, x.cpu().numpy(), batch_size)).to(x.device)
+        if tokens is not None:
+            tok = tokens[idx].to(x.device)
         if not token_mse:
             pass
         elif (tok >= 0).all():
             sq_tok += ((model.decode_tokens(tok) - x) ** 2).sum().item()
         else:
             sq_tok = float("nan")
-        tokens.append(tok)
-    return sq / chunks.numel(), sq_tok / chunks.numel(), torch.cat(tokens)
+        chosen.append(tok)
+    return sq / chunks.numel(), sq_tok / chunks.numel(), torch.cat(chosen)
 
 
 def _reseed_dead(model: VQVAE, epoch_tokens: torch.Tensor, x_train: torch.Tensor,
@@ -198,7 +198,8 @@ def train_vqvae(train_chunks: np.ndarray, val_chunks: np.ndarray, config: VQVAEC
         kmeans = KMeans(n_clusters=K, n_init=kmeans_n_init, random_state=seed).fit(mu)
         model.set_centroids(torch.from_numpy(kmeans.cluster_centers_).float())
 
-    val_recon, val_token_recon, val_tokens = evaluate(model, x_val, batch_size, assigned=True)
+    val_recon, val_token_recon, val_tokens = evaluate(
+        model, x_val, batch_size, tokens=torch.from_numpy(tokenize(model, val, batch_size)))
     # Tokens only (`tokenize`, which decodes the K codes, not the chunks): decoding every training chunk
     # twice for nothing was a fifth of a short run's time (bench/train.py).
     train_tokens = torch.from_numpy(tokenize(model, train, batch_size))
